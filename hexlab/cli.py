@@ -1,0 +1,84 @@
+"""The ``hexlab`` command line: robot summary, URDF and mesh export, presets, simulation, serving.
+
+Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
+and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from hexlab.robot import book_robot
+
+EXIT_BAD_INPUT = 2
+EXIT_IMPOSSIBLE = 3
+
+
+class CliError(Exception):
+    """A user-facing failure: printed as one line, exits with ``code``."""
+
+    def __init__(self, message: str, code: int = EXIT_BAD_INPUT) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except CliError as err:
+        print(f"hexlab: error: {err}", file=sys.stderr)
+        return err.code
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hexlab", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    robot = sub.add_parser("robot", help="print a JSON summary of the book's robot")
+    robot.add_argument("--no-payload", action="store_true", help="without the 4.244 kg payload")
+    robot.set_defaults(run=_cmd_robot)
+
+    export = sub.add_parser("export", help="write the robot as URDF or regenerate its meshes")
+    export_sub = export.add_subparsers(dest="what", required=True)
+    urdf = export_sub.add_parser("urdf", help="write the URDF (meshes from assets/meshes/)")
+    urdf.add_argument("--no-payload", action="store_true")
+    urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
+    urdf.set_defaults(run=_cmd_export_urdf)
+    meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
+    meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
+    meshes.set_defaults(run=_cmd_export_meshes)
+    return parser
+
+
+def _cmd_robot(args: argparse.Namespace) -> int:
+    print(json.dumps(book_robot(payload=not args.no_payload).summary(), indent=2))
+    return 0
+
+
+def _cmd_export_urdf(args: argparse.Namespace) -> int:
+    from hexlab.model import write_urdf
+
+    if not args.output.parent.exists():
+        raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
+    path = write_urdf(book_robot(payload=not args.no_payload), args.output)
+    print(path)
+    return 0
+
+
+def _cmd_export_meshes(args: argparse.Namespace) -> int:
+    from hexlab.meshes import MESH_DIR, write_meshes
+
+    for path in write_meshes(book_robot(), args.output or MESH_DIR):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

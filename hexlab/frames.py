@@ -1,0 +1,141 @@
+"""Rotations of the book: elementary matrices, Bryant angles (A.23–A.28), quaternions.
+
+Convention (spec kinematics §0, §2.2): ``A^{XY}`` maps components in frame Y to components in
+frame X. The Bryant (Cardan x–y′–z″) angles ``η = (α, β, θ)`` give
+``A^{GL0} = Rx(α)·Ry(β)·Rz(θ)``; the same pattern gives ``A^{G0G}`` from the terrain angles η_G.
+All angles are in radians. Functions broadcast over leading axes: ``bryant`` of arrays of shape
+``(n,)`` returns ``(n, 3, 3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def rot_x(a: ArrayLike) -> FloatArray:
+    """Active rotation about x by ``a`` rad; shape ``(..., 3, 3)``."""
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return _stack([[o, z, z], [z, c, -s], [z, s, c]])
+
+
+def rot_y(a: ArrayLike) -> FloatArray:
+    """Active rotation about y by ``a`` rad; shape ``(..., 3, 3)``."""
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return _stack([[c, z, s], [z, o, z], [-s, z, c]])
+
+
+def rot_z(a: ArrayLike) -> FloatArray:
+    """Active rotation about z by ``a`` rad; shape ``(..., 3, 3)``."""
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return _stack([[c, -s, z], [s, c, z], [z, z, o]])
+
+
+def bryant(alpha: ArrayLike, beta: ArrayLike, theta: ArrayLike) -> FloatArray:
+    """Bryant-angle matrix ``Rx(α)·Ry(β)·Rz(θ)`` (book A.24/A.26 transposed as printed)."""
+    return rot_x(alpha) @ rot_y(beta) @ rot_z(theta)
+
+
+def bryant_rates_matrix(eta: ArrayLike) -> FloatArray:
+    """World-frame map ``E(η)`` with ``ω^G = E(η)·η̇`` for ``A = Rx(α)Ry(β)Rz(θ)``.
+
+    Columns are the axes of the three elementary rotations in the outer frame:
+    ``x``, ``Rx(α)·y``, ``Rx(α)Ry(β)·z``. The book's Eq. 3.53 gives the body-frame (L0)
+    components ``K0·η̇ = Aᵀ·E·η̇`` of the same vector (spec §5.2(e)).
+    """
+    eta = np.asarray(eta, dtype=float)
+    a, b = eta[..., 0], eta[..., 1]
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return _stack([[o, z, sb], [z, ca, -sa * cb], [z, sa, ca * cb]])
+
+
+def bryant_rates_matrix_dot(eta: ArrayLike, eta_dot: ArrayLike) -> FloatArray:
+    """Time derivative ``Ė(η, η̇)`` of :func:`bryant_rates_matrix`, for ``ω̇ = E·η̈ + Ė·η̇``."""
+    eta, eta_dot = np.asarray(eta, dtype=float), np.asarray(eta_dot, dtype=float)
+    a, b = eta[..., 0], eta[..., 1]
+    ad, bd = eta_dot[..., 0], eta_dot[..., 1]
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    z = np.zeros_like(a)
+    return _stack(
+        [
+            [z, z, cb * bd],
+            [z, -sa * ad, -ca * cb * ad + sa * sb * bd],
+            [z, ca * ad, -sa * cb * ad - ca * sb * bd],
+        ]
+    )
+
+
+def skew(v: ArrayLike) -> FloatArray:
+    """Skew matrix ``[v]×`` with ``[v]×·w = v × w`` (A.138); shape ``(..., 3, 3)``."""
+    v = np.asarray(v, dtype=float)
+    x, y, zc = v[..., 0], v[..., 1], v[..., 2]
+    z = np.zeros_like(x)
+    return _stack([[z, -zc, y], [zc, z, -x], [-y, x, z]])
+
+
+def matrix_to_quaternion(r: ArrayLike) -> FloatArray:
+    """Unit quaternion ``(w, x, y, z)`` with ``w ≥ 0`` of rotation matrices ``(..., 3, 3)``."""
+    r = np.asarray(r, dtype=float)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    q = np.stack(
+        [
+            1.0 + m00 + m11 + m22,
+            1.0 + m00 - m11 - m22,
+            1.0 - m00 + m11 - m22,
+            1.0 - m00 - m11 + m22,
+        ],
+        axis=-1,
+    )
+    # Pick the numerically largest component (Shepperd's method), then derive the others.
+    k = np.argmax(q, axis=-1)
+    out = np.empty(r.shape[:-2] + (4,))
+    s21, s12 = r[..., 2, 1], r[..., 1, 2]
+    s02, s20 = r[..., 0, 2], r[..., 2, 0]
+    s10, s01 = r[..., 1, 0], r[..., 0, 1]
+    cands = np.stack(
+        [
+            np.stack([q[..., 0], s21 - s12, s02 - s20, s10 - s01], -1),
+            np.stack([s21 - s12, q[..., 1], s01 + s10, s02 + s20], -1),
+            np.stack([s02 - s20, s01 + s10, q[..., 2], s12 + s21], -1),
+            np.stack([s10 - s01, s02 + s20, s12 + s21, q[..., 3]], -1),
+        ],
+        axis=-2,
+    )
+    out = np.take_along_axis(cands, k[..., None, None], axis=-2)[..., 0, :]
+    out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    return np.where(out[..., :1] < 0.0, -out, out)
+
+
+def quaternion_to_matrix(q: ArrayLike) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(w, x, y, z)`` (normalised first)."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return _stack(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_bryant(r: ArrayLike) -> FloatArray:
+    """Bryant angles ``(α, β, θ)`` of ``R = Rx(α)Ry(β)Rz(θ)``, with ``β ∈ [-π/2, π/2]``."""
+    r = np.asarray(r, dtype=float)
+    beta = np.arcsin(np.clip(r[..., 0, 2], -1.0, 1.0))
+    alpha = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
+    theta = np.arctan2(-r[..., 0, 1], r[..., 0, 0])
+    return np.stack([alpha, beta, theta], axis=-1)
+
+
+def _stack(rows: list[list[ArrayLike]]) -> FloatArray:
+    """Assemble a ``(..., 3, 3)`` array from a 3×3 nested list of broadcastable arrays."""
+    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
+    return np.stack(arrs, axis=-1).reshape(arrs[0].shape + (3, 3))

@@ -1,0 +1,234 @@
+"""Closed-form leg kinematics of the book's Z-Y-Y legs, vectorised over time steps and legs.
+
+Frames (spec kinematics §1.7, §2.3): leg vectors are in the body frame L0 measured from P0.
+Joint i1 (coxa) turns about L0's z axis at the hip S_i by θ_i1; joints i2 (femur) and i3 (tibia)
+turn about the coxa's y axis ``Rz(θ_i1)·ŷ`` by β_i2 and β_i3. With the fixed hip angle γ = 0 and
+the coxa twist φ = 0 the link frames are
+
+    A^{L0,coxa} = Rz(θ1),  A^{L0,femur} = Rz(θ1)·Ry(β2),  A^{L0,tibia} = Rz(θ1)·Ry(β2 + β3),
+
+and a right leg pointing down has β > 0, a left leg β < 0 (the book's ±16°, ±69°).
+
+Arrays: joint angles ``q`` are shaped ``(..., 6, 3)`` as ``[leg, (θ1, β2, β3)]`` in rad;
+positions ``(..., 6, 3)`` in m. The inverse kinematics is the atan2 form of spec §6.3 with the
+per-side branches; rates and accelerations come from the analytic leg Jacobian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexlab.frames import rot_y, rot_z
+from hexlab.robot import LEG_NAMES, SIDE_SIGN, Robot
+
+FloatArray = NDArray[np.float64]
+_EZ = np.array([0.0, 0.0, 1.0])
+_EY = np.array([0.0, 1.0, 0.0])
+
+
+class UnreachableFootError(ValueError):
+    """A foot target the leg cannot reach; names the leg, the time, the target and the limit."""
+
+    def __init__(self, leg: int, time: float | None, target: FloatArray, distance: float,
+                 reach: float, condition: str) -> None:
+        self.leg, self.time, self.target = leg, time, np.asarray(target)
+        self.distance, self.reach, self.condition = distance, reach, condition
+        when = f" at t = {time:.3f} s" if time is not None else ""
+        x, y, z = self.target
+        super().__init__(
+            f"leg {leg} ({LEG_NAMES[leg - 1]}) cannot reach its foot target{when}: the target "
+            f"({x:.4f}, {y:.4f}, {z:.4f}) m from the hip (body frame) is {distance:.4f} m away; "
+            f"{condition}"
+        )
+
+
+@dataclass(frozen=True)
+class LegChain:
+    """Points and frames of every leg for a batch of joint angles, all in L0 from P0.
+
+    ``points[..., i, k]`` is S_i, P_i1, P_i2, P_i3 for k = 0..3 (m); ``frames[..., i, j]`` is the
+    rotation A^{L0,link j} of coxa, femur and tibia (j = 0, 1, 2); ``axis_pitch`` is the common
+    axis of joints i2 and i3 in L0.
+    """
+
+    points: FloatArray
+    frames: FloatArray
+    axis_pitch: FloatArray
+
+    @property
+    def feet(self) -> FloatArray:
+        """Foot tips P_i3 from P0 in L0, shape (..., 6, 3), m."""
+        return self.points[..., 3, :]
+
+
+def leg_chain(robot: Robot, q: ArrayLike) -> LegChain:
+    """Forward kinematics of all legs from the book's link vectors (Eqs. 3.130–3.133)."""
+    q = np.asarray(q, dtype=float)
+    coxa = rot_z(q[..., 0])
+    femur = coxa @ rot_y(q[..., 1])
+    tibia = coxa @ rot_y(q[..., 1] + q[..., 2])
+    frames = np.stack([coxa, femur, tibia], axis=-3)
+    steps = _apply(frames, robot.link_vectors)
+    hips = np.broadcast_to(robot.hip_array, steps.shape[:-2] + (3,))
+    points = np.concatenate([hips[..., None, :], hips[..., None, :] + np.cumsum(steps, axis=-2)], axis=-2)
+    return LegChain(points=points, frames=frames, axis_pitch=coxa @ _EY)
+
+
+def foot_positions(robot: Robot, q: ArrayLike) -> FloatArray:
+    """Foot tips P_i3 from P0 in L0 for joint angles ``q`` (..., 6, 3), m."""
+    return leg_chain(robot, q).feet
+
+
+def leg_jacobian(robot: Robot, q: ArrayLike) -> FloatArray:
+    """∂(foot in L0)/∂(θ1, β2, β3) per leg, shape (..., 6, 3, 3), m/rad.
+
+    Columns: ẑ × (P3 − S), ŷ_c × (P3 − P1), ŷ_c × (P3 − P2), with ŷ_c = Rz(θ1)·ŷ.
+    """
+    return _jacobian(leg_chain(robot, q))
+
+
+def inverse_kinematics(robot: Robot, feet_body: ArrayLike, times: ArrayLike | None = None) -> FloatArray:
+    """Joint angles (..., 6, 3) that put each foot at ``feet_body`` (from P0, L0 components, m).
+
+    The closed form of spec §6.3: θ1 = atan2(k2, k1) − atan2(d, σ·k4); β̄3 = arccos k5;
+    β̄2 = atan2(−k3, ρ) − atan2(l3 sin β̄3, l2 + l3 cos β̄3); β = σ·β̄. ``times`` (shape of the
+    leading axes, s) only labels the error: an unreachable target raises
+    :class:`UnreachableFootError` for the first step and leg that fails.
+    """
+    k = np.asarray(feet_body, dtype=float) - robot.hip_array
+    sigma = SIDE_SIGN
+    l1, l2, l3 = robot.coxa.length, robot.femur.length, robot.tibia.length
+    d = robot.lateral_offset
+    k4_sq = k[..., 0] ** 2 + k[..., 1] ** 2 - d * d
+    rho = np.sqrt(np.maximum(k4_sq, 0.0)) - l1
+    height = -k[..., 2]
+    c3 = (rho**2 + height**2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+    bad = (k4_sq <= 0.0) | (np.abs(c3) > 1.0 + 1e-12)
+    if np.any(bad):
+        _raise_unreachable(robot, k, k4_sq, c3, bad, times)
+    k4 = np.sqrt(k4_sq)
+    theta1 = _wrap(np.arctan2(k[..., 1], k[..., 0]) - np.arctan2(d, sigma * k4))
+    b3 = np.arccos(np.clip(c3, -1.0, 1.0))
+    b2 = np.arctan2(height, rho) - np.arctan2(l3 * np.sin(b3), l2 + l3 * c3)
+    return np.stack([theta1, sigma * b2, sigma * b3], axis=-1)
+
+
+def joint_rates(robot: Robot, q: ArrayLike, foot_velocity_body: ArrayLike) -> FloatArray:
+    """q̇ (..., 6, 3) in rad/s from the foot velocity relative to the hip in L0 (m/s): q̇ = J⁻¹·k̇."""
+    return _solve(leg_jacobian(robot, q), foot_velocity_body)
+
+
+def joint_accelerations(robot: Robot, q: ArrayLike, qd: ArrayLike, foot_accel_body: ArrayLike) -> FloatArray:
+    """q̈ (..., 6, 3) in rad/s² from the foot acceleration relative to the hip in L0: J⁻¹(k̈ − J̇q̇)."""
+    chain = leg_chain(robot, q)
+    jac = _jacobian(chain)
+    return _solve(jac, np.asarray(foot_accel_body, dtype=float) - _velocity_product(chain, np.asarray(qd, float)))
+
+
+def feet_in_body(base_position: ArrayLike, base_rotation: ArrayLike, feet: ArrayLike) -> FloatArray:
+    """Foot points (..., 6, 3) of frame F (G or G0) into L0 from P0: Aᵀ·(r_foot − r_P0)."""
+    rel = np.asarray(feet, dtype=float) - np.asarray(base_position, dtype=float)[..., None, :]
+    return np.einsum("...ji,...lj->...li", np.asarray(base_rotation, dtype=float), rel)
+
+
+def relative_foot_motion(
+    base_rotation: ArrayLike,
+    omega: ArrayLike,
+    omega_dot: ArrayLike,
+    rel: ArrayLike,
+    rel_dot: ArrayLike,
+    rel_ddot: ArrayLike,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The foot seen from the moving body: k, k̇, k̈ in L0 from d = r_foot − r_P0 and its rates.
+
+    ``base_rotation`` is A^{F,L0} (..., 3, 3), ``omega`` and ``omega_dot`` the body's angular
+    velocity and acceleration in frame F (..., 3); ``rel*`` are (..., 6, 3) in F. With
+    ω_b = Aᵀω: k = Aᵀd, k̇ = Aᵀḋ − ω_b × k, k̈ = Aᵀd̈ − ω_b × Aᵀḋ − ω̇_b × k − ω_b × k̇.
+    """
+    rot = np.asarray(base_rotation, dtype=float)
+
+    def to_body(v: ArrayLike) -> FloatArray:
+        return np.einsum("...ji,...lj->...li", rot, np.asarray(v, dtype=float))
+
+    w_b = np.einsum("...ji,...j->...i", rot, np.asarray(omega, dtype=float))[..., None, :]
+    wd_b = np.einsum("...ji,...j->...i", rot, np.asarray(omega_dot, dtype=float))[..., None, :]
+    k = to_body(rel)
+    rel_dot_b = to_body(rel_dot)
+    k_dot = rel_dot_b - np.cross(w_b, k)
+    k_ddot = to_body(rel_ddot) - np.cross(w_b, rel_dot_b) - np.cross(wd_b, k) - np.cross(w_b, k_dot)
+    return k, k_dot, k_ddot
+
+
+def link_coms(robot: Robot, chain: LegChain) -> FloatArray:
+    """COMs of every leg link from P0 in L0 (Eqs. 3.127–3.129), shape (..., 6, 3, 3), m."""
+    return chain.points[..., 1:, :] + _apply(chain.frames, robot.link_coms)
+
+
+def aggregate_com(robot: Robot, q: ArrayLike) -> FloatArray:
+    """System COM C_m from P0 in L0 for joint angles (..., 6, 3) (Eqs. 3.136–3.138), m."""
+    links = link_coms(robot, leg_chain(robot, q))
+    total = robot.body_mass * robot.body_com + np.einsum("...ljc,j->...c", links, robot.link_masses)
+    return total / robot.mass
+
+
+# ---- internals -------------------------------------------------------------------------------
+def _apply(frames: FloatArray, vectors: FloatArray) -> FloatArray:
+    """Rotate per-leg, per-link vectors (6, 3, 3) by frames (..., 6, 3, 3, 3)."""
+    return np.einsum("...lkij,lkj->...lki", frames, vectors)
+
+
+def _jacobian(chain: LegChain) -> FloatArray:
+    p = chain.points
+    foot = p[..., 3, :]
+    axis = chain.axis_pitch
+    cols = [
+        np.cross(np.broadcast_to(_EZ, foot.shape), foot - p[..., 0, :]),
+        np.cross(axis, foot - p[..., 1, :]),
+        np.cross(axis, foot - p[..., 2, :]),
+    ]
+    return np.stack(cols, axis=-1)
+
+
+def _velocity_product(chain: LegChain, qd: FloatArray) -> FloatArray:
+    """J̇·q̇: the foot acceleration relative to the hip with q̈ = 0 (L0), m/s²."""
+    p = chain.points
+    axis = chain.axis_pitch
+    w1 = qd[..., 0:1] * _EZ
+    w2 = w1 + qd[..., 1:2] * axis
+    w3 = w2 + qd[..., 2:3] * axis
+    alpha2 = qd[..., 1:2] * np.cross(w1, axis)
+    alpha3 = alpha2 + qd[..., 2:3] * np.cross(w2, axis)
+    r1, r2, r3 = p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 1, :], p[..., 3, :] - p[..., 2, :]
+    a1 = np.cross(w1, np.cross(w1, r1))
+    a2 = a1 + np.cross(alpha2, r2) + np.cross(w2, np.cross(w2, r2))
+    return a2 + np.cross(alpha3, r3) + np.cross(w3, np.cross(w3, r3))
+
+
+def _solve(jac: FloatArray, rhs: ArrayLike) -> FloatArray:
+    return np.linalg.solve(jac, np.asarray(rhs, dtype=float)[..., None])[..., 0]
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
+
+
+def _raise_unreachable(robot: Robot, k: FloatArray, k4_sq: FloatArray, c3: FloatArray,
+                       bad: FloatArray, times: ArrayLike | None) -> None:
+    flat = np.argwhere(bad.reshape(-1, 6))[0]
+    step, leg = int(flat[0]), int(flat[1])
+    target = k.reshape(-1, 6, 3)[step, leg]
+    time = None if times is None else float(np.asarray(times, dtype=float).reshape(-1)[step])
+    distance = float(np.linalg.norm(target))
+    d = robot.lateral_offset
+    if k4_sq.reshape(-1, 6)[step, leg] <= 0.0:
+        condition = (f"coxa offset: its horizontal distance {np.hypot(target[0], target[1]):.4f} m "
+                     f"is within the leg-plane offset |d| = {abs(d):.4f} m of the coxa axis")
+    else:
+        c = float(c3.reshape(-1, 6)[step, leg])
+        l2, l3 = robot.femur.length, robot.tibia.length
+        limit = f"reach {robot.reach:.4f} m" if c > 1.0 else f"the folded knee's inner limit {abs(l2 - l3):.4f} m beyond the coxa"
+        condition = f"knee: cos β3 = {c:.3f} is outside [-1, 1] (target beyond {limit})"
+    raise UnreachableFootError(leg + 1, time, target, distance, robot.reach, condition)

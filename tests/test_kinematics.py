@@ -1,0 +1,129 @@
+"""Closed-form leg kinematics: IK∘FK, the spec's test vector, rates and accelerations, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot
+from hexlab.kinematics import (
+    UnreachableFootError,
+    feet_in_body,
+    foot_positions,
+    inverse_kinematics,
+    joint_accelerations,
+    joint_rates,
+    leg_jacobian,
+    relative_foot_motion,
+)
+from hexlab.robot import SIDE_SIGN, Robot
+
+DEG = np.pi / 180.0
+
+
+def random_joints(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Joint sets inside the working branch: θ ∈ ±60°, σβ2 ∈ [−30°, 60°], σβ3 ∈ [20°, 140°]."""
+    q = np.stack([rng.uniform(-60, 60, (n, 6)), rng.uniform(-30, 60, (n, 6)),
+                  rng.uniform(20, 140, (n, 6))], axis=-1) * DEG
+    q[..., 1:] *= SIDE_SIGN[:, None]
+    return q
+
+
+def test_ik_inverts_fk_on_random_poses(robot: Robot) -> None:
+    rng = np.random.default_rng(7)
+    n = 1000
+    q = random_joints(rng, n)
+    eta = rng.uniform(-0.3, 0.3, (n, 3))
+    rot = bryant(eta[:, 0], eta[:, 1], eta[:, 2])
+    base = rng.uniform(-1, 1, (n, 3))
+    feet_world = base[:, None, :] + np.einsum("nij,nlj->nli", rot, foot_positions(robot, q))
+    q_back = inverse_kinematics(robot, feet_in_body(base, rot, feet_world))
+    assert np.abs(q_back - q).max() <= 1e-9
+
+
+def test_spec_test_vector(robot: Robot) -> None:
+    """Spec §6.3: P0 = (0, 450, 150) mm, η0 = (−1°, 2°, 0), leg 2 at (20°, 16°, 69°)."""
+    q = np.tile(np.array([20.0, 16.0, 69.0]) * DEG, (6, 1))
+    q[:, 1:] *= SIDE_SIGN[:, None]
+    rot = bryant(-1 * DEG, 2 * DEG, 0.0)
+    base = np.array([0.0, 0.45, 0.15])
+    feet_world = base + foot_positions(robot, q) @ rot.T
+    k = rot.T @ (feet_world[1] - base) - robot.hip_array[1]
+    np.testing.assert_allclose(k * 1e3, [194.407, 77.143, -132.696], atol=1e-3)
+    k4 = np.sqrt(k[0] ** 2 + k[1] ** 2 - robot.lateral_offset**2)
+    assert k4 * 1e3 == pytest.approx(209.067, abs=1e-3)
+    k5 = ((k4 - 0.085) ** 2 + k[2] ** 2 - 0.12**2 - 0.1**2) / (2 * 0.12 * 0.1)
+    assert k5 == pytest.approx(0.3584, abs=1e-4)
+    q_back = inverse_kinematics(robot, feet_in_body(base, rot, feet_world))
+    np.testing.assert_allclose(q_back / DEG, q / DEG, atol=1e-9)
+    # spec §2.3 test vectors for a left leg: leg 1 at (+20°, −16°, −69°)
+    np.testing.assert_allclose((foot_positions(robot, q)[0] - robot.hip_array[0]) * 1e3,
+                               [-198.51, -65.87, -132.70], atol=0.01)
+
+
+def test_jacobian_against_finite_differences(robot: Robot) -> None:
+    q = random_joints(np.random.default_rng(1), 50)
+    h = 1e-6
+    jac = leg_jacobian(robot, q)
+    for j in range(3):
+        dq = np.zeros_like(q)
+        dq[..., j] = h
+        fd = (foot_positions(robot, q + dq) - foot_positions(robot, q - dq)) / (2 * h)
+        np.testing.assert_allclose(jac[..., j], fd, atol=1e-8)
+
+
+def _path(t: float) -> dict[str, np.ndarray]:
+    """A smooth body and foot path with exact derivatives (value, rate, acceleration)."""
+    w = 1.3
+    base = np.array([0.02 * np.sin(w * t), 0.1 * t, 0.15 + 0.01 * np.cos(w * t)])
+    base_d = np.array([0.02 * w * np.cos(w * t), 0.1, -0.01 * w * np.sin(w * t)])
+    base_dd = np.array([-0.02 * w * w * np.sin(w * t), 0.0, -0.01 * w * w * np.cos(w * t)])
+    eta = np.array([0.05 * np.sin(t), -0.04 * np.cos(2 * t), 0.1 * np.sin(0.5 * t)])
+    eta_d = np.array([0.05 * np.cos(t), 0.08 * np.sin(2 * t), 0.05 * np.cos(0.5 * t)])
+    eta_dd = np.array([-0.05 * np.sin(t), 0.16 * np.cos(2 * t), -0.025 * np.sin(0.5 * t)])
+    phase = np.arange(6)[:, None]
+    feet0 = np.array([[-0.28, 0.27, 0.04], [0.28, 0.27, 0.04], [-0.3, 0.0, 0.04],
+                      [0.3, 0.0, 0.04], [-0.28, -0.27, 0.04], [0.28, -0.27, 0.04]])
+    amp = np.array([0.01, 0.03, 0.02])
+    feet = feet0 + amp * np.sin(2 * t + phase) + np.array([0, 0.1 * t, 0])
+    feet_d = amp * 2 * np.cos(2 * t + phase) + np.array([0, 0.1, 0])
+    feet_dd = -amp * 4 * np.sin(2 * t + phase)
+    return dict(base=base, base_d=base_d, base_dd=base_dd, eta=eta, eta_d=eta_d, eta_dd=eta_dd,
+                feet=feet, feet_d=feet_d, feet_dd=feet_dd)
+
+
+def _ik_at(robot: Robot, t: float) -> np.ndarray:
+    p = _path(t)
+    return inverse_kinematics(robot, feet_in_body(p["base"], bryant(*p["eta"]), p["feet"]))
+
+
+@pytest.mark.parametrize("t", [0.0, 0.7, 1.9])
+def test_analytic_rates_and_accelerations_match_finite_differences(robot: Robot, t: float) -> None:
+    p = _path(t)
+    rot = bryant(*p["eta"])
+    omega = bryant_rates_matrix(p["eta"]) @ p["eta_d"]
+    omega_dot = bryant_rates_matrix(p["eta"]) @ p["eta_dd"] + bryant_rates_matrix_dot(p["eta"], p["eta_d"]) @ p["eta_d"]
+    rel = p["feet"] - p["base"]
+    k, k_d, k_dd = relative_foot_motion(rot, omega, omega_dot, rel, p["feet_d"] - p["base_d"],
+                                        p["feet_dd"] - p["base_dd"])
+    q = inverse_kinematics(robot, k)
+    qd = joint_rates(robot, q, k_d)
+    qdd = joint_accelerations(robot, q, qd, k_dd)
+    h = 1e-4
+    q_plus, q_minus = _ik_at(robot, t + h), _ik_at(robot, t - h)
+    np.testing.assert_allclose(qd, (q_plus - q_minus) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(qdd, (q_plus - 2 * q + q_minus) / h**2, atol=2e-4)
+
+
+def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:
+    feet = foot_positions(robot, np.tile(np.array([0.0, 0.3, 1.2]), (6, 1)) * [1, 1, 1])
+    far = np.stack([feet, feet])
+    far[1, 3] += [0.3, 0.0, -0.2]
+    with pytest.raises(UnreachableFootError, match=r"leg 4 \(middle-right\).*t = 0\.050 s.*knee.*reach") as err:
+        inverse_kinematics(robot, far, times=np.array([0.0, 0.05]))
+    assert err.value.leg == 4 and err.value.time == pytest.approx(0.05)
+    assert err.value.distance > err.value.reach
+    above = feet.copy()
+    above[0] = robot.hip_array[0] + [0.0, 0.001, -0.1]
+    with pytest.raises(UnreachableFootError, match=r"leg 1 .*coxa offset"):
+        inverse_kinematics(robot, above)

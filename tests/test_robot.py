@@ -1,0 +1,63 @@
+"""The book's robot: Table 3.1/3.3/3.4/4.1 numbers, derived robots, serialisation, the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from hexlab.robot import Robot, book_robot
+
+
+def test_masses_match_the_book() -> None:
+    assert book_robot().mass == pytest.approx(6.700, abs=1e-12)
+    assert book_robot(payload=False).mass == pytest.approx(2.456, abs=1e-12)
+    assert book_robot().weight == pytest.approx(65.727, abs=1e-3)
+
+
+def test_combined_trunk_payload_com_and_inertia(robot: Robot) -> None:
+    # Eq. 3.134 by hand: (0.650·(0, 16, 74) + 4.244·(0, 72.5, 64.5)) / 4.894 mm
+    np.testing.assert_allclose(robot.body_com * 1e3, [0.0, 65.00, 65.76], atol=5e-3)
+    # Spec dynamics §1.4, parallel-axis theorem, 1e-6 kg m²
+    expected = np.array([[27027.3, 0, 0], [0, 6000.3, 302.5], [0, 302.5, 29519.8]])
+    np.testing.assert_allclose(robot.body_inertia * 1e6, expected, atol=0.1)
+
+
+def test_offsets_and_side_mirroring(robot: Robot) -> None:
+    assert robot.lateral_offset == pytest.approx(0.006)
+    # Table 3.3: left legs negate x of every link vector, y offsets keep their sign
+    np.testing.assert_allclose(robot.link_vectors[0, :, 0], [-0.085, -0.120, -0.100])
+    np.testing.assert_allclose(robot.link_vectors[1, :, 0], [0.085, 0.120, 0.100])
+    np.testing.assert_allclose(robot.link_vectors[0, :, 1], robot.link_vectors[1, :, 1])
+    # Table 3.4: COM offsets point back to the hip: +x on the left, −x on the right
+    assert np.all(robot.link_coms[0::2, :, 0] > 0) and np.all(robot.link_coms[1::2, :, 0] < 0)
+
+
+def test_derived_robots_are_one_call_away(robot: Robot) -> None:
+    hexagonal = robot.with_middle_hip_shift(0.1)
+    assert hexagonal.hips[2][0] == pytest.approx(-0.18) and hexagonal.hips[3][0] == pytest.approx(0.18)
+    assert hexagonal.hips[0] == robot.hips[0] and hexagonal.mass == pytest.approx(robot.mass)
+    longer = robot.with_links(femur=0.14)
+    assert longer.femur.length == 0.14 and longer.reach > robot.reach
+    assert Robot.model_validate_json(robot.model_dump_json()) == robot
+
+
+def test_invalid_robot_names_the_field(robot: Robot) -> None:
+    with pytest.raises(ValidationError, match="length"):
+        robot.with_links(tibia=-0.1)
+    with pytest.raises(ValidationError, match=r"hips\[2\].*left"):
+        robot.with_middle_hip_shift(-0.1)
+
+
+@pytest.mark.parametrize(("flag", "mass"), [([], 6.7), (["--no-payload"], 2.456)])
+def test_cli_robot_summary(flag: list[str], mass: float) -> None:
+    out = subprocess.run([sys.executable, "-m", "hexlab.cli", "robot", *flag],
+                         capture_output=True, text=True, check=True).stdout
+    summary = json.loads(out)
+    assert summary["mass_kg"] == mass
+    assert len(summary["legs"]) == 6 and len(summary["joints"]) == 18
+    assert summary["joints"][0] == "leg1_coxa"

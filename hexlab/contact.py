@@ -1,0 +1,481 @@
+"""The book's three-dimensional foot–ground contact model (spec dynamics §5, App. A.10).
+
+Pure, vectorised functions of the contact state; nothing here knows about legs, time or the QP.
+
+Frames (spec §0.1): ``G0`` is the world; ``G`` is the terrain frame (its z axis is the terrain
+normal of a planar terrain); the contact frame ``N_i3`` is parallel to ``G``. Functions that take
+a ``normal_g`` work with any local terrain normal given in G components, so uneven terrain is
+covered; with ``normal_g = (0, 0, 1)`` they reduce to the book's N_i3 expressions.
+
+Units are SI: m, m/s, N, N·m, rad. Vector arguments broadcast over leading axes: ``(n, 3)``
+normals give ``(n, ...)`` results.
+
+Geometry (§5.3). The footpad is a cylinder of diameter d whose bottom face is perpendicular to
+the tibia centreline. Its rim point H (the kinematic tip P_i3) is the deepest point, a depth p
+below the terrain. In the section plane through the pad axis and the terrain normal, with ŝ the
+horizontal unit vector from A (where the terrain cuts the face) toward B (where it cuts the side
+wall, the side of H) and ẑ the terrain normal:
+``A = (0, 0)``, ``H = (a cos δ, -p)``, ``B = (p cot δ + p tan δ, 0)``,
+``C_i = (r_e cos δ + h_c tan δ, -h_c)`` and the effective contact point ``P'_i3 = (C_i,ŝ, 0)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexlab.frames import skew
+from hexlab.profiles import step
+
+FloatArray = NDArray[np.float64]
+
+DELTA_MIN = np.radians(1.0)
+"""Lower clamp of the pad tilt δ (rad), spec §5.3."""
+DELTA_MAX = np.radians(89.0)
+"""Upper clamp of the pad tilt δ (rad), spec §5.3."""
+
+_DEGENERATE = 1e-9  # below this |tangential part| of a unit vector, a direction is undefined
+_SERIES_Q = 0.25  # thin-segment series used for q = a/(d-a) <= this (error < 1e-15)
+_SERIES_TERMS = 40
+_BETA_K = {1: 4.0 / 15.0, 2: 16.0 / 105.0}  # B(k+1, 3/2)
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Contact and friction parameters, Table 4.2 in SI (spec §1.5, §13 B1).
+
+    Attributes:
+        stiffness: K of the IMPACT force, N/m^e (penetration in metres).
+        exponent: force exponent e (dimensionless).
+        c_max: maximum damping C_max, N·s/m.
+        penetration: p, the penetration at which damping reaches C_max, m; also the default
+            interaction depth of the footpad geometry (App. A.10).
+        mu_s: static friction coefficient μ_s.
+        mu_d: dynamic friction coefficient μ_d.
+        v_s: stiction transition speed, m/s.
+        v_d: friction (dynamic) transition speed, m/s.
+        pad_diameter: footpad diameter d, m.
+
+    Raises:
+        ValueError: naming the field, its value and the violated limit, unless
+            ``K, e, p, d > 0``, ``c_max >= 0``, ``0 < mu_d < mu_s <= 2 (rubber on rough ground can exceed 1)`` and ``0 < v_s < v_d``.
+    """
+
+    stiffness: float = 1.0e9
+    exponent: float = 2.2
+    c_max: float = 1.0e7
+    penetration: float = 1.0e-5
+    mu_s: float = 0.3
+    mu_d: float = 0.1
+    v_s: float = 0.01
+    v_d: float = 0.1
+    pad_diameter: float = 0.025
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "exponent", "penetration", "pad_diameter", "mu_d", "v_s"):
+            _require(name, getattr(self, name), "> 0", getattr(self, name) > 0.0)
+        _require("c_max", self.c_max, ">= 0", self.c_max >= 0.0)
+        _require("mu_s", self.mu_s, f"> mu_d = {self.mu_d!r}", self.mu_s > self.mu_d)
+        _require("mu_s", self.mu_s, "<= 2", self.mu_s <= 2.0)
+        _require("v_d", self.v_d, f"> v_s = {self.v_s!r}", self.v_d > self.v_s)
+
+
+def _require(name: str, value: float, limit: str, ok: bool) -> None:
+    if not ok:
+        raise ValueError(f"ContactParams.{name} = {value!r} must be {limit}")
+
+
+# --------------------------------------------------------------------------------------------
+# Normal force and friction coefficient
+# --------------------------------------------------------------------------------------------
+
+
+def impact_normal_force(
+    penetration: ArrayLike, penetration_rate: ArrayLike, params: ContactParams
+) -> FloatArray:
+    """IMPACT normal force (B4.21–4.24) in penetration form, N.
+
+    ``F = K δ^e + C_max · STEP(δ, 0, 0, p, 1) · δ̇`` for ``δ > 0`` and 0 otherwise, clamped to
+    ``F >= 0`` (no adhesion, §13 B3). ``δ`` (m) is the depth of the pad edge H below the terrain,
+    ``δ̇`` (m/s) its rate, positive while penetrating (``δ̇ = -ż``).
+    """
+    pen = np.asarray(penetration, dtype=float)
+    rate = np.asarray(penetration_rate, dtype=float)
+    depth = np.maximum(pen, 0.0)
+    damping = params.c_max * step(depth, 0.0, 0.0, params.penetration, 1.0)
+    force = params.stiffness * depth**params.exponent + damping * rate
+    return np.where(pen > 0.0, np.maximum(force, 0.0), 0.0)[()]
+
+
+def friction_coefficient(v: ArrayLike, params: ContactParams) -> FloatArray:
+    """Signed velocity-dependent friction coefficient μ(v) of B4.62–4.65 (ADAMS Coulomb).
+
+    ``v`` (m/s) is the signed slip speed along the slip line; μ has the opposite sign, so the
+    tangential friction force is ``μ(v) · F_n`` along the slip line (F_n the terrain-normal
+    component, §13 B10). ``|μ| = μ_d`` above ``v_d``, rises to ``μ_s`` at ``v_s`` by a STEP, and
+    passes through 0 at ``v = 0`` by ``STEP(v, -v_s, μ_s, v_s, -μ_s)``.
+    """
+    v = np.asarray(v, dtype=float)
+    speed = np.abs(v)
+    sliding = -np.sign(v) * step(speed, params.v_d, params.mu_d, params.v_s, params.mu_s)
+    sticking = step(v, -params.v_s, params.mu_s, params.v_s, -params.mu_s)
+    return np.where(speed < params.v_s, sticking, sliding)[()]
+
+
+# --------------------------------------------------------------------------------------------
+# Footpad interaction geometry (App. A.10)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FootpadGeometry:
+    """Engulfed region of a tilted footpad (App. A.10, spec §5.3); lengths in m, angles in rad.
+
+    Attributes:
+        delta: pad tilt δ actually used, clamped to [1°, 89°].
+        depth: interaction depth p_geom = max(real penetration, p) of H below the terrain.
+        r_b: distance from the face centre to the chord AK, ``d/2 - a``, positive when the chord
+            lies between the centre and H; ``<= -d/2`` in the full-face case.
+        a: HA along the bottom face, ``p / sin δ``.
+        b: HB along the side wall, ``p / cos δ``.
+        half_chord: Y = AK, half the chord where the terrain cuts the face (0 for full face).
+        volume: engulfed volume V, m^3.
+        h_c: depth of the centroid C_i of the engulfed volume below the terrain.
+        r_e: along-face distance JA from the chord to the projection J of C_i (``2 h_c / sin δ``).
+        w: length of the force line D → P'_i3 (full face: face centre → terrain, along ẑ).
+        chi: angle χ of the impact force from the terrain normal (0 for full face).
+        arm: moment arm H → P'_i3 in section components ``(ŝ, ẑ)``, shape ``(..., 2)``.
+        full_face: ``a >= d``: the whole bottom face is engulfed (§13 B8).
+    """
+
+    delta: FloatArray
+    depth: FloatArray
+    r_b: FloatArray
+    a: FloatArray
+    b: FloatArray
+    half_chord: FloatArray
+    volume: FloatArray
+    h_c: FloatArray
+    r_e: FloatArray
+    w: FloatArray
+    chi: FloatArray
+    arm: FloatArray
+    full_face: NDArray[np.bool_]
+
+
+def footpad_geometry(
+    delta: ArrayLike, params: ContactParams, depth: ArrayLike | None = None
+) -> FootpadGeometry:
+    """Closed-form interaction geometry of App. A.10 for pad tilt ``delta`` (rad).
+
+    ``delta`` is clamped to [1°, 89°]. ``depth`` is the real penetration of H (m); the geometry
+    uses ``p_geom = max(depth, params.penetration)`` (§13 B8), i.e. ``params.penetration`` when
+    omitted.
+
+    Partial contact (``a < d``). With ``u`` the along-face distance from the chord into the
+    engulfed side and ``M_k = ∫ u^k dA`` over the engulfed part of the face,
+    ``V = tan δ · M1`` (BA.197), ``r_e = M2/M1`` and ``h_c = r_e sin δ / 2`` (BA.203–A.209).
+    ``M1`` and ``M2`` are the book's closed forms (denominator/12 and numerator/192 of BA.205),
+    which are exact for every chord position ``-d/2 < r_b < d/2`` (the book's slice integral
+    ``∫_0^Y r_a² dy`` agrees only for ``r_b >= 0``: for ``r_b < 0`` it omits the fully engulfed
+    slices ``|y| > Y``). For thin segments
+    (``a <= d/5``) those closed forms lose up to all their digits to cancellation, so the same
+    integrals are summed as the convergent series
+    ``M_k = 2 a^(k+3/2) sqrt(d-a) Σ_n C(1/2, n) q^n B(k+n+1, 3/2)``, ``q = a/(d-a)``.
+    Then ``tan χ = (a - r_e) cos δ / (p - h_c)`` (BA.216) and the arm is
+    ``(-[(a - r_e) cos δ - h_c tan δ], p)``.
+
+    Full face (``a >= d``, §13 B8): χ = 0, and the arm runs from H to the point of the terrain
+    on the normal through the face centre, ``(-(d/2) cos δ, p)`` (for the normal force this is
+    the same moment as an arm to the face centre itself, and it keeps P'_i3 on the terrain as
+    §5.1 requires). V, h_c and r_e are those of the whole engulfed cylinder.
+    """
+    d = params.pad_diameter
+    radius = d / 2.0
+    p_min = params.penetration
+    dl = np.clip(np.asarray(delta, dtype=float), DELTA_MIN, DELTA_MAX)
+    p = np.maximum(p_min if depth is None else np.asarray(depth, dtype=float), p_min)
+    dl, p = np.broadcast_arrays(dl, p)
+    sin_d, cos_d, tan_d = np.sin(dl), np.cos(dl), np.tan(dl)
+    a = p / sin_d
+    full = a >= d
+
+    a_part = np.where(full, radius, a)  # a safe stand-in where the partial formulas are unused
+    m1_part, m2_part = _segment_moments(a_part, d)
+    offset = a - radius  # -r_b: distance of the (virtual) chord beyond the face centre
+    m1_full = np.pi * radius**2 * offset
+    m2_full = np.pi * radius**2 * (radius**2 / 4.0 + offset**2)
+    m1 = np.where(full, m1_full, m1_part)
+    r_e = np.where(full, m2_full / m1_full, m2_part / m1_part)
+    h_c = 0.5 * r_e * sin_d
+
+    run = (a - r_e) * cos_d  # horizontal extent of the force line D -> P'_i3
+    chi = np.where(full, 0.0, np.arctan2(run, p - h_c))
+    w = np.where(full, p - radius * sin_d, np.hypot(run, p - h_c))
+    arm_s = np.where(full, -radius * cos_d, -(run - h_c * tan_d))
+    return FootpadGeometry(
+        delta=dl[()],
+        depth=p[()],
+        r_b=(radius - a)[()],
+        a=a[()],
+        b=(p / cos_d)[()],
+        half_chord=np.where(full, 0.0, np.sqrt(a_part * (d - a_part)))[()],
+        volume=(tan_d * m1)[()],
+        h_c=h_c[()],
+        r_e=r_e[()],
+        w=w[()],
+        chi=chi[()],
+        arm=np.stack([arm_s, p], axis=-1),
+        full_face=full[()],
+    )
+
+
+def _segment_moments(a: FloatArray, d: float) -> tuple[FloatArray, FloatArray]:
+    """``M1 = ∫u dA`` and ``M2 = ∫u² dA`` over a disk segment of height ``a`` (0 < a < d), m^3, m^4.
+
+    ``u`` is the distance from the chord. Closed forms of BA.197/A.205 for thick segments, the
+    binomial series (no cancellation) for ``q = a/(d-a) <= 1/4``.
+    """
+    r_b = d / 2.0 - a
+    two_y = 2.0 * np.sqrt(a * (d - a))
+    angle = np.arccos(np.clip(2.0 * r_b / d, -1.0, 1.0))
+    m1_closed = ((d * d + 2.0 * r_b**2) * two_y - 3.0 * r_b * d * d * angle) / 12.0
+    m2_closed = (
+        3.0 * d * d * (16.0 * r_b**2 + d * d) * angle
+        - 2.0 * r_b * (8.0 * r_b**2 + 13.0 * d * d) * two_y
+    ) / 192.0
+
+    q = a / (d - a)
+    q_series = np.minimum(q, _SERIES_Q)
+    scale = 2.0 * a**2.5 * np.sqrt(d - a)
+    m1_series = scale * _binomial_beta_series(q_series, 1)
+    m2_series = scale * a * _binomial_beta_series(q_series, 2)
+    thin = q <= _SERIES_Q
+    return np.where(thin, m1_series, m1_closed), np.where(thin, m2_series, m2_closed)
+
+
+def _binomial_beta_series(q: FloatArray, k: int) -> FloatArray:
+    """``∫_0^1 t^k (1-t)^{1/2} (1+q t)^{1/2} dt = Σ_n C(1/2, n) q^n B(k+n+1, 3/2)``, ``|q| < 1``."""
+    term = np.full_like(q, _BETA_K[k])
+    total = term.copy()
+    for n in range(_SERIES_TERMS - 1):
+        term = term * q * (0.5 - n) / (n + 1) * (k + n + 1) / (k + n + 2.5)
+        total = total + term
+    return total
+
+
+# --------------------------------------------------------------------------------------------
+# Three-dimensional contact frame, moment arm and moment map
+# --------------------------------------------------------------------------------------------
+
+
+def terrain_basis(normal_g: ArrayLike, tangent_g: ArrayLike | None = None) -> FloatArray:
+    """Orthonormal right-handed basis ``[e1 e2 n]`` (columns) of a terrain point, G components.
+
+    ``n`` is the unit ``normal_g``. ``e1`` is ``tangent_g`` projected on the tangent plane and
+    normalised; by default the projection of the G x axis, or of the G y axis when the normal is
+    along x. ``e2 = n × e1``. Returns shape ``(..., 3, 3)``: it maps local (e1, e2, n)
+    components to G components.
+
+    Raises:
+        ValueError: if a given ``tangent_g`` is (nearly) parallel to the normal or zero.
+    """
+    n = _unit(normal_g, "normal_g")
+    if tangent_g is None:
+        e1 = _tangential(np.array([1.0, 0.0, 0.0]), n)
+        e1_y = _tangential(np.array([0.0, 1.0, 0.0]), n)
+        e1 = np.where(np.linalg.norm(e1, axis=-1, keepdims=True) > _DEGENERATE, e1, e1_y)
+    else:
+        t = np.asarray(tangent_g, dtype=float)
+        e1 = _tangential(t, n)
+        if np.any(np.linalg.norm(e1, axis=-1) <= _DEGENERATE * np.linalg.norm(t, axis=-1)):
+            raise ValueError("terrain_basis: tangent_g is zero or parallel to the normal")
+    e1 = e1 / np.linalg.norm(e1, axis=-1, keepdims=True)
+    e1, n = np.broadcast_arrays(e1, n)
+    return np.stack([e1, np.cross(n, e1), n], axis=-1)
+
+
+def pad_tilt(tibia_dir_g: ArrayLike, normal_g: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Pad tilt δ (rad) and tilt direction ŝ (unit, G components) of the footpad (§5.3, §13 B7).
+
+    ``tibia_dir_g`` is the tibia (pad) centreline direction, either sense, in G components; it
+    is the pad-face normal, so ``δ = arccos(|t̂·n̂|) ∈ [0, π/2]`` is the angle between the pad
+    bottom face and the terrain: δ = 0 when the tibia is along the terrain normal (pad flat).
+    It is evaluated as ``atan2(|t̂ - (t̂·n̂)n̂|, |t̂·n̂|)`` for accuracy near 0.
+
+    ``ŝ`` is the tangential part of the upward-oriented centreline (``t̂`` flipped so that
+    ``t̂·n̂ >= 0``), normalised: the pad leans toward +ŝ, so its deepest rim point H lies on the
+    +ŝ side of the face centre and ŝ points from A toward B. Fallback: when the tangential part
+    is below 1e-9 (the tibia along the normal, ŝ undefined) ŝ is the default tangent ``e1`` of
+    :func:`terrain_basis` (the G x axis projected on the terrain plane). Shapes ``(...)`` and
+    ``(..., 3)``.
+    """
+    t = _unit(tibia_dir_g, "tibia_dir_g")
+    n = _unit(normal_g, "normal_g")
+    along = np.sum(t * n, axis=-1, keepdims=True)
+    up = np.where(along < 0.0, -t, t)
+    tangential = _tangential(up, n)
+    size = np.linalg.norm(tangential, axis=-1, keepdims=True)
+    delta = np.arctan2(size[..., 0], np.abs(along[..., 0]))
+    fallback = terrain_basis(n)[..., 0]
+    s_hat = np.where(size > _DEGENERATE, tangential / np.maximum(size, _DEGENERATE), fallback)
+    return delta[()], s_hat
+
+
+def contact_arm(
+    tibia_dir_g: ArrayLike,
+    normal_g: ArrayLike,
+    params: ContactParams,
+    depth: ArrayLike | None = None,
+) -> FloatArray:
+    """Moment arm ``r_i`` from H (the kinematic tip P_i3) to P'_i3, G components, m (§5.3, B11).
+
+    ``r_i = arm_s ŝ + arm_z n̂`` with ``(arm_s, arm_z)`` = :attr:`FootpadGeometry.arm` of the
+    tilt δ and direction ŝ from :func:`pad_tilt`; ``depth`` as in :func:`footpad_geometry`.
+    Shape ``(..., 3)``.
+    """
+    delta, s_hat = pad_tilt(tibia_dir_g, normal_g)
+    arm = footpad_geometry(delta, params, depth).arm
+    n = _unit(normal_g, "normal_g")
+    return arm[..., :1] * s_hat + arm[..., 1:] * n
+
+
+def moment_map(arm_g: ArrayLike, a_g0g: ArrayLike) -> FloatArray:
+    """Contact-moment matrix ``Γ_i = A^{G0G} [r_i^G]× A^{GG0}`` (B4.49, B4.51), m.
+
+    ``arm_g`` is r_i in G (= N_i3) components, ``a_g0g`` the terrain rotation A^{G0G}; then
+    ``T_i^{G0} = Γ_i F_i^{G0}`` = ``(A^{G0G} r_i) × F_i^{G0}``. Shape ``(..., 3, 3)``.
+    """
+    rot = np.asarray(a_g0g, dtype=float)
+    return rot @ skew(arm_g) @ np.swapaxes(rot, -1, -2)
+
+
+# --------------------------------------------------------------------------------------------
+# Impact force vector
+# --------------------------------------------------------------------------------------------
+
+
+def impact_direction(
+    chi: ArrayLike,
+    s_hat_g: ArrayLike,
+    mode: Literal["geometric", "book"] = "geometric",
+    eps_s: ArrayLike = 0.0,
+    normal_g: ArrayLike = (0.0, 0.0, 1.0),
+) -> FloatArray:
+    """Unit vector of the impact force on the foot, G components (B4.28, §13 B9).
+
+    ``"geometric"`` (default): ``-sin χ ŝ + cos χ n̂``, i.e. the force line D → P'_i3, leaning
+    away from the deepest pad edge. ``"book"``: ``(sin χ cos ε_s, -sin χ sin ε_s, cos χ)`` in the
+    local basis of :func:`terrain_basis` (exactly B4.28 for ``normal_g = ẑ_G``); ŝ is unused.
+    ``chi`` and ``eps_s`` in rad. Shape ``(..., 3)``.
+    """
+    chi = np.asarray(chi, dtype=float)[..., None]
+    n = _unit(normal_g, "normal_g")
+    if mode == "geometric":
+        s = terrain_basis(n, s_hat_g)[..., 0]
+        return -np.sin(chi) * s + np.cos(chi) * n
+    if mode == "book":
+        basis = terrain_basis(n)
+        eps = np.asarray(eps_s, dtype=float)[..., None]
+        return (
+            np.sin(chi) * np.cos(eps) * basis[..., 0]
+            - np.sin(chi) * np.sin(eps) * basis[..., 1]
+            + np.cos(chi) * basis[..., 2]
+        )
+    raise ValueError(f"impact_direction: mode must be 'geometric' or 'book', got {mode!r}")
+
+
+def touchdown_impact(
+    descent_speed: ArrayLike,
+    params: ContactParams,
+    chi: ArrayLike,
+    direction_g: ArrayLike,
+    penetration: ArrayLike | None = None,
+) -> FloatArray:
+    """Superposed touchdown impact force mF_i (B4.35–4.37, §13 A6), G components, N.
+
+    The normal component is ``mF_z = impact_normal_force(penetration, descent_speed)`` with
+    ``penetration`` defaulting to ``params.penetration`` and ``descent_speed`` (m/s, positive
+    downward) as the penetration rate; the force lies along the unit ``direction_g`` (from
+    :func:`impact_direction`, whose normal component is cos χ), so ``mF = mF_z · direction / cos χ``
+    and ``|mF_xy| = mF_z tan χ``. This is the optional ``impact_mode = "superpose"`` term; the
+    pipeline default is ``"off"``. Shape ``(..., 3)``.
+    """
+    pen = params.penetration if penetration is None else penetration
+    normal = np.asarray(impact_normal_force(pen, descent_speed, params))[..., None]
+    cos_chi = np.cos(np.asarray(chi, dtype=float))[..., None]
+    return normal * np.asarray(direction_g, dtype=float) / cos_chi
+
+
+# --------------------------------------------------------------------------------------------
+# Friction constraints
+# --------------------------------------------------------------------------------------------
+
+_PYRAMID_TANGENTIAL = np.array(
+    [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]]
+)
+_PYRAMID_NORMAL = np.array([[0.0, 0.0, 1.0]] * 4)
+
+
+def friction_pyramid(
+    mu: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayLike | None = None
+) -> FloatArray:
+    """Rows Q of the inscribed four-face friction pyramid for G-frame forces (B4.54–4.58).
+
+    ``Q @ F_g >= 0`` (componentwise) iff the force lies inside the pyramid
+    ``|F·e1| <= μ_eff F·n`` and ``|F·e2| <= μ_eff F·n`` with ``μ_eff = μ/√2`` (inscribed in the
+    cone of half-angle atan μ), built on the local normal and the tangents of
+    :func:`terrain_basis`. It implies ``F·n >= 0``. ``mu >= 0``. Shape ``(..., 4, 3)``.
+    """
+    mu = np.asarray(mu, dtype=float)
+    if np.any(mu < 0.0):
+        raise ValueError(f"friction_pyramid: mu must be >= 0, got {mu}")
+    local = _PYRAMID_TANGENTIAL + (mu / np.sqrt(2.0))[..., None, None] * _PYRAMID_NORMAL
+    return local @ np.swapaxes(terrain_basis(normal_g, tangent_g), -1, -2)
+
+
+def required_friction(force_g: ArrayLike, normal_g: ArrayLike) -> FloatArray:
+    """Friction coefficient a force needs in the cone sense, ``|F_t| / F_n`` (∞ if F_n <= 0)."""
+    f = np.asarray(force_g, dtype=float)
+    n = _unit(normal_g, "normal_g")
+    f_n = np.sum(f * n, axis=-1)
+    f_t = np.linalg.norm(f - f_n[..., None] * n, axis=-1)
+    positive = f_n > 0.0
+    return np.where(positive, f_t / np.where(positive, f_n, 1.0), np.inf)[()]
+
+
+def slip_friction_rows(
+    mu_v: ArrayLike, normal_g: ArrayLike, slip_dir_g: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Equality rows ``A_eq F_g = b_eq`` of a slipping stance foot (§13 A5), G components.
+
+    They impose ``F_t = -|μ(v)| F_n ŝ_slip``: the tangential component along the slip direction
+    (``slip_dir_g`` projected on the terrain plane) equals ``-|μ| F_n`` and the perpendicular
+    tangential component is 0. Returns ``A_eq`` of shape ``(..., 2, 3)`` and ``b_eq = 0`` of
+    shape ``(..., 2)``.
+    """
+    basis = terrain_basis(normal_g, slip_dir_g)
+    mu = np.abs(np.asarray(mu_v, dtype=float))[..., None]
+    rows = np.stack([basis[..., 0] + mu * basis[..., 2], basis[..., 1]], axis=-2)
+    return rows, np.zeros(rows.shape[:-1])
+
+
+# --------------------------------------------------------------------------------------------
+# Vector helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _unit(v: ArrayLike, name: str) -> FloatArray:
+    v = np.asarray(v, dtype=float)
+    size = np.linalg.norm(v, axis=-1, keepdims=True)
+    if np.any(size == 0.0):
+        raise ValueError(f"{name} must be a non-zero vector")
+    return v / size
+
+
+def _tangential(v: FloatArray, n: FloatArray) -> FloatArray:
+    """Component of ``v`` in the plane normal to the unit vector ``n``."""
+    return v - np.sum(v * n, axis=-1, keepdims=True) * n

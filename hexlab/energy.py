@@ -1,0 +1,286 @@
+"""Mechanical joint power and energy of a run (spec dynamics §9, §13 A4, A10, A11).
+
+Only mechanical power is modelled, as in the book: joint torque times **joint rate**
+(``θ̇_i1, β̇_i2, β̇_i3``, spec A4), no motor or friction losses. Arrays are time-major:
+``tau`` and ``qd`` have shape ``(n, 18)`` (n samples, 18 joints; any joint count works).
+
+Time integration (one rule everywhere, the book's B4.77–4.78)
+    Sample ``k`` stands for the time step that *ends* at ``t_k`` (backward rectangle rule):
+    its weight is ``w_k = t_k - t_{k-1}``, and the first sample gets the first step
+    ``w_0 = t_1 - t_0``. For uniform sampling every weight is the step ``h``, so
+
+    * ``E = h · Σ_k P_k`` (:func:`energy`),
+    * ``P_av = (1/N) Σ_k P_k`` (:func:`average_power`, the sample mean of B4.77),
+    * ``E = P_av · T`` with ``T = N·h`` = :func:`sample_duration` (the book's ``N = T/h``).
+
+    ``T`` is one step longer than ``t[-1] - t[0]`` because all N samples are counted; if the
+    time grid starts at ``t_0 = h`` (the book's ``k = 1..N``), ``T = t[-1]`` exactly. For
+    non-uniform grids ``energy`` keeps the per-sample weights while ``average_power`` stays the
+    unweighted sample mean; use ``energy(t, P) / sample_duration(t)`` for a time-weighted mean.
+
+Energy per gait cycle
+    Cycle ``c`` holds the samples with ``t_{c-1}^end < t_k ≤ t_c^end`` (the first cycle starts
+    at, and includes, ``t[0]``). Samples after the last cycle end belong to no cycle, so the
+    per-cycle energies sum to :func:`energy` when ``cycle_ends[-1] ≥ t[-1]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+G: float = 9.81
+"""Default gravitational acceleration (m/s²), spec §13 B2."""
+
+RegenerationRule = Literal["absolute", "positive", "signed"]
+"""How negative joint power counts, applied per joint before summing (spec §9, A10):
+
+* ``"absolute"`` (default): ``|τ q̇|``, no regeneration and negative work also costs;
+* ``"positive"``: ``max(τ q̇, 0)``, no regeneration and negative work is free;
+* ``"signed"``: ``τ q̇``, full regeneration.
+"""
+
+_RULES: tuple[str, ...] = get_args(RegenerationRule)
+
+
+def joint_power(tau: ArrayLike, qd: ArrayLike) -> FloatArray:
+    """Signed mechanical power of every joint, ``P_ij = τ_ij · q̇_ij`` (W), book B4.75.
+
+    Args:
+        tau: joint torques, shape ``(n, 18)`` (N·m), standard sign (actuator on child link).
+        qd: joint rates, shape ``(n, 18)`` (rad/s).
+
+    Returns:
+        Shape ``(n, 18)``, in W. The sign of ``tau`` convention (book vs standard, spec §0.4)
+        flips this sign but not the ``"absolute"`` total.
+    """
+    t = np.asarray(tau, dtype=float)
+    w = np.asarray(qd, dtype=float)
+    if t.ndim != 2:
+        raise ValueError(f"tau: expected shape (n, 18), got {t.shape}")
+    if w.shape != t.shape:
+        raise ValueError(f"qd: shape {w.shape} does not match tau's {t.shape}")
+    return t * w
+
+
+def apply_rule(power: ArrayLike, rule: RegenerationRule = "absolute") -> FloatArray:
+    """Apply a :data:`RegenerationRule` elementwise to signed joint powers (W)."""
+    p = np.asarray(power, dtype=float)
+    if rule == "absolute":
+        return np.abs(p)
+    if rule == "positive":
+        return np.maximum(p, 0.0)
+    if rule == "signed":
+        return p
+    raise ValueError(f"rule: expected one of {_RULES}, got {rule!r}")
+
+
+def total_power(tau: ArrayLike, qd: ArrayLike, rule: RegenerationRule = "absolute") -> FloatArray:
+    """Instantaneous total power ``P_in(t_k)`` (W), book B4.76: the rule per joint, then the sum.
+
+    Args:
+        tau: joint torques, shape ``(n, 18)`` (N·m).
+        qd: joint rates, shape ``(n, 18)`` (rad/s).
+        rule: how negative joint power counts (:data:`RegenerationRule`).
+
+    Returns:
+        Shape ``(n,)``, in W.
+    """
+    return apply_rule(joint_power(tau, qd), rule).sum(axis=1)
+
+
+def _time_and_power(t: ArrayLike, power: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    tt = np.asarray(t, dtype=float)
+    p = np.asarray(power, dtype=float)
+    if tt.ndim != 1 or tt.size < 2:
+        raise ValueError(f"t: expected a 1-D array of at least 2 samples, got shape {tt.shape}")
+    if not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0.0):
+        raise ValueError("t: sample times must be finite and strictly increasing")
+    if p.shape != tt.shape:
+        raise ValueError(f"power: expected shape {tt.shape} (one value per sample), got {p.shape}")
+    return tt, p
+
+
+def sample_weights(t: ArrayLike) -> FloatArray:
+    """Time weight of each sample (s): ``w_k = t_k - t_{k-1}``, ``w_0 = t_1 - t_0``.
+
+    All equal to the step ``h`` for uniform sampling (see the module docstring).
+    """
+    tt, _ = _time_and_power(t, np.zeros(np.shape(t)))
+    d = np.diff(tt)
+    return np.concatenate([d[:1], d])
+
+
+def sample_duration(t: ArrayLike) -> float:
+    """Duration ``T`` represented by the samples (s): ``Σ w_k``, i.e. ``N·h`` when uniform."""
+    return float(sample_weights(t).sum())
+
+
+def average_power(t: ArrayLike, power: ArrayLike) -> float:
+    """Average power ``P_av = (1/N) Σ_k P_in(t_k)`` (W), the sample mean of book B4.77.
+
+    Args:
+        t: sample times, shape ``(n,)`` (s), strictly increasing (used only for checking).
+        power: total power per sample, shape ``(n,)`` (W), e.g. from :func:`total_power`.
+
+    For uniform sampling ``average_power(t, P) * sample_duration(t) == energy(t, P)``.
+    """
+    _, p = _time_and_power(t, power)
+    return float(p.mean())
+
+
+def energy(t: ArrayLike, power: ArrayLike) -> float:
+    """Energy ``E_D = Σ_k w_k P_k`` (J), i.e. ``h · Σ_k P_k`` for uniform step ``h`` (book §9).
+
+    Args:
+        t: sample times, shape ``(n,)`` (s), strictly increasing, n ≥ 2.
+        power: total power per sample, shape ``(n,)`` (W).
+    """
+    tt, p = _time_and_power(t, power)
+    return float(np.dot(sample_weights(tt), p))
+
+
+def energy_per_cycle(t: ArrayLike, power: ArrayLike, cycle_ends: ArrayLike) -> FloatArray:
+    """Energy of each gait cycle (J): ``E_c = Σ_{t_k in cycle c} w_k P_k`` (spec §9).
+
+    Args:
+        t: sample times, shape ``(n,)`` (s).
+        power: total power per sample, shape ``(n,)`` (W).
+        cycle_ends: end time of each cycle, shape ``(n_cycles,)`` (s), non-decreasing. The first
+            cycle starts at ``t[0]``; cycle ``c`` covers ``(cycle_ends[c-1], cycle_ends[c]]``
+            (the first one also includes ``t[0]``). A sample within 1e-6 of the smallest time
+            step of an end time counts as on it (float grids).
+
+    Returns:
+        Shape ``(n_cycles,)``, in J. Samples after ``cycle_ends[-1]`` are not counted.
+    """
+    tt, p = _time_and_power(t, power)
+    ends = np.asarray(cycle_ends, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(ends)) or np.any(np.diff(ends) < 0.0):
+        raise ValueError("cycle_ends: end times must be finite and non-decreasing")
+    if ends.size == 0:
+        return np.empty(0)
+    # Index of the cycle of each sample: the first end time >= t_k, with a tolerance of 1e-6 of the
+    # smallest step so that a float grid (0.1 * 7 = 0.7000000000000001) does not miss its end.
+    tol = 1e-6 * float(np.min(np.diff(tt)))
+    cycle_of = np.searchsorted(ends, tt - tol, side="left")
+    keep = cycle_of < ends.size
+    return np.bincount(cycle_of[keep], weights=(sample_weights(tt) * p)[keep], minlength=ends.size)
+
+
+def specific_energy(energy_j: float, mass_kg: float, distance_m: float, g: float = G) -> float:
+    """Specific energy consumption (specific resistance) ``E_s = E_D / (m_T g s_T)``, B4.78.
+
+    Dimensionless. ``distance_m`` is the distance covered ``s_T = n λ`` with stride
+    ``λ = s_0/DF`` (spec A11), or the arc length when turning.
+
+    Raises:
+        ValueError: naming ``mass_kg``, ``distance_m`` or ``g`` if it is not positive and finite.
+    """
+    _check_positive(mass_kg=mass_kg, distance_m=distance_m, g=g)
+    return float(energy_j) / (float(mass_kg) * float(g) * float(distance_m))
+
+
+def specific_energy_from_speed(p_av_w: float, mass_kg: float, speed_mps: float, g: float = G) -> float:
+    """Velocity form of B4.78, ``E_s = P_av / (m_T g v_t1)`` (secondary report, spec A11).
+
+    Agrees with :func:`specific_energy` only at constant speed.
+
+    Raises:
+        ValueError: naming ``mass_kg``, ``speed_mps`` or ``g`` if it is not positive and finite.
+    """
+    _check_positive(mass_kg=mass_kg, speed_mps=speed_mps, g=g)
+    return float(p_av_w) / (float(mass_kg) * float(g) * float(speed_mps))
+
+
+def _check_positive(**values: float) -> None:
+    for name, value in values.items():
+        x = float(value)
+        if not (np.isfinite(x) and x > 0.0):
+            raise ValueError(f"{name}: must be positive and finite, got {value!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class EnergySummary:
+    """Energy figures of one run (spec §9, §11.3).
+
+    Attributes:
+        P_av_W: average power, sample mean of the total power (W).
+        energy_J: energy ``E_D`` (J).
+        E_s: specific energy consumption ``E_D/(m_T g s_T)`` (dimensionless).
+        per_cycle_J: energy of each gait cycle, shape ``(n_cycles,)`` (J), read-only.
+        rule: the :data:`RegenerationRule` used.
+        duration_s: :func:`sample_duration` of the run, ``N·h`` (s).
+    """
+
+    P_av_W: float
+    energy_J: float
+    E_s: float
+    per_cycle_J: FloatArray
+    rule: RegenerationRule
+    duration_s: float = float("nan")
+
+
+def summarise_energy(
+    t: ArrayLike,
+    tau: ArrayLike,
+    qd: ArrayLike,
+    mass: float,
+    distance: float,
+    cycle_ends: ArrayLike | None = None,
+    rule: RegenerationRule = "absolute",
+    g: float = G,
+) -> EnergySummary:
+    """Power, energy, specific energy and per-cycle energy of a run.
+
+    Args:
+        t: sample times, shape ``(n,)`` (s).
+        tau: joint torques, shape ``(n, 18)`` (N·m).
+        qd: joint rates, shape ``(n, 18)`` (rad/s).
+        mass: total robot mass ``m_T`` (kg).
+        distance: distance covered ``s_T`` (m).
+        cycle_ends: end times of the gait cycles (s); ``None`` for none.
+        rule: how negative joint power counts (default ``"absolute"``, spec A10).
+        g: gravitational acceleration (m/s²).
+
+    Raises:
+        ValueError: on bad shapes, a bad ``rule``, or non-positive ``mass``/``distance``
+            (named as ``mass_kg``/``distance_m``).
+    """
+    p = total_power(tau, qd, rule)
+    if p.shape[0] != np.size(t):
+        raise ValueError(f"t: {np.size(t)} samples but tau/qd have {p.shape[0]} rows")
+    e = energy(t, p)
+    per_cycle = energy_per_cycle(t, p, [] if cycle_ends is None else cycle_ends)
+    per_cycle.setflags(write=False)
+    return EnergySummary(
+        P_av_W=average_power(t, p),
+        energy_J=e,
+        E_s=specific_energy(e, mass, distance, g),
+        per_cycle_J=per_cycle,
+        rule=rule,
+        duration_s=sample_duration(t),
+    )
+
+
+__all__ = [
+    "G",
+    "EnergySummary",
+    "RegenerationRule",
+    "apply_rule",
+    "average_power",
+    "energy",
+    "energy_per_cycle",
+    "joint_power",
+    "sample_duration",
+    "sample_weights",
+    "specific_energy",
+    "specific_energy_from_speed",
+    "summarise_energy",
+    "total_power",
+]

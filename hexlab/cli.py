@@ -54,6 +54,10 @@ def _parser() -> argparse.ArgumentParser:
     meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
+
+    from hexlab import commands  # scenario-level commands; imported late, they import this module
+
+    commands.register(sub)
     return parser
 
 
@@ -81,4 +85,6 @@ def _cmd_export_meshes(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from hexlab.cli import main as _main  # the package module, so its CliError is the one raised
+
+    sys.exit(_main())

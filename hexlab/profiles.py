@@ -41,3 +41,60 @@ def _unit(x: ArrayLike, x0: float, x1: float) -> NDArray[np.float64]:
     if x1 == x0:
         raise ValueError(f"step: the two ends coincide (x0 = x1 = {x0})")
     return np.clip((np.asarray(x, dtype=float) - x0) / (x1 - x0), 0.0, 1.0)
+
+
+class StepSum:
+    """A sum of cubic steps ``f(t) = f0 + Σ_k step(t, a_k, 0, b_k, c_k)``, with exact calculus.
+
+    Every rate profile of the book is one: a ramp–plateau–ramp is a step up and a step down, a
+    per-cycle pulse a step up to the peak and back. ``integral`` is ∫_{t_ref}^{t} f (closed form),
+    so positions follow from rates without numerical integration. Vectorised over ``t``.
+    """
+
+    def __init__(self, starts: ArrayLike = (), ends: ArrayLike = (), changes: ArrayLike = (),
+                 offset: float = 0.0, t_ref: float = 0.0) -> None:
+        self.a = np.asarray(starts, dtype=float).reshape(-1)
+        self.b = np.asarray(ends, dtype=float).reshape(-1)
+        self.c = np.asarray(changes, dtype=float).reshape(-1)
+        if not (self.a.shape == self.b.shape == self.c.shape) or np.any(self.b <= self.a):
+            raise ValueError("StepSum: each step needs start < end and one change")
+        self.offset, self.t_ref = float(offset), float(t_ref)
+
+    def add(self, start: float, end: float, change: float) -> None:
+        """Add one step of ``change`` from ``start`` to ``end`` (ignored when ``change`` is 0)."""
+        if change == 0.0:
+            return
+        if end <= start:
+            raise ValueError(f"StepSum.add: start {start} must be before end {end}")
+        self.a, self.b, self.c = np.append(self.a, start), np.append(self.b, end), np.append(self.c, change)
+
+    def _delta(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        t = np.asarray(t, dtype=float)[..., None]
+        return t, np.clip((t - self.a) / (self.b - self.a), 0.0, 1.0)
+
+    def value(self, t: ArrayLike) -> NDArray[np.float64]:
+        """f(t)."""
+        _, d = self._delta(t)
+        return self.offset + (self.c * d * d * (3.0 - 2.0 * d)).sum(-1)
+
+    def rate(self, t: ArrayLike) -> NDArray[np.float64]:
+        """df/dt."""
+        _, d = self._delta(t)
+        return (6.0 * self.c * d * (1.0 - d) / (self.b - self.a)).sum(-1)
+
+    def accel(self, t: ArrayLike) -> NDArray[np.float64]:
+        """d²f/dt² (zero outside each step; it jumps at the step ends)."""
+        tt, d = self._delta(t)
+        inside = (tt > self.a) & (tt < self.b)
+        return np.where(inside, 6.0 * self.c * (1.0 - 2.0 * d) / (self.b - self.a) ** 2, 0.0).sum(-1)
+
+    def integral(self, t: ArrayLike) -> NDArray[np.float64]:
+        """∫ f from ``t_ref`` to t, exactly."""
+        return self._antiderivative(t) - self._antiderivative(self.t_ref)
+
+    def _antiderivative(self, t: ArrayLike) -> NDArray[np.float64]:
+        tt, d = self._delta(t)
+        width = self.b - self.a
+        inside = self.c * width * (d**3 - 0.5 * d**4)
+        after = np.maximum(tt - self.b, 0.0) * self.c
+        return self.offset * tt[..., 0] + (inside + after).sum(-1)

@@ -1,0 +1,105 @@
+"""Scenario-level CLI commands: ``presets``, ``simulate`` and ``serve`` (see :mod:`hexlab.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from hexlab import presets
+from hexlab.cli import EXIT_IMPOSSIBLE, CliError
+from hexlab.scenario import Scenario, describe_errors, parse_value
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the scenario commands to the ``hexlab`` parser."""
+    pre = sub.add_parser("presets", help="list preset scenarios, or print one")
+    pre.add_argument("--show", metavar="NAME", help="print this preset's scenario JSON")
+    pre.set_defaults(run=_cmd_presets)
+
+    sim = sub.add_parser("simulate", help="run one scenario and print its summary as JSON")
+    source = sim.add_mutually_exclusive_group(required=True)
+    source.add_argument("--preset", metavar="NAME", help="a preset scenario")
+    source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
+    sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                     help="override a field by its dotted path, e.g. gait.duty_factor=0.75")
+    sim.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
+    sim.add_argument("--out", type=Path, help="write the series (.csv, .parquet or .json)")
+    sim.add_argument("--summary", type=Path, help="also write the summary JSON to this file")
+    sim.set_defaults(run=_cmd_simulate)
+
+    serve = sub.add_parser("serve", help="run the REST API and the live lab in one process")
+    serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="REST port (default 8000)")
+    serve.add_argument("--lab-port", type=int, default=8080, help="live lab port (default 8080)")
+    serve.add_argument("--data-dir", type=Path, default=None,
+                       help="job store and results (default $HEXLAB_DATA_DIR or ./data)")
+    serve.set_defaults(run=_cmd_serve)
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    if args.show:
+        try:
+            scenario = presets.load(args.show)
+        except KeyError as err:
+            raise CliError(str(err.args[0])) from None
+        print(scenario.model_dump_json(indent=2, exclude_defaults=False))
+    else:
+        print("\n".join(presets.names()))
+    return 0
+
+
+def load_scenario(preset: str | None, path: Path | None, overrides: list[str]) -> Scenario:
+    """The scenario of a preset or a file, with ``PATH=VALUE`` overrides; CliError on bad input."""
+    try:
+        if preset:
+            scenario = presets.load(preset)
+        else:
+            assert path is not None
+            if not path.is_file():
+                raise CliError(f"scenario file {path} does not exist")
+            scenario = Scenario.from_file(path)
+        pairs = {}
+        for item in overrides:
+            if "=" not in item:
+                raise CliError(f"--set {item!r}: expected PATH=VALUE, e.g. gait.duty_factor=0.75")
+            key, value = item.split("=", 1)
+            pairs[key.strip()] = parse_value(value.strip())
+        return scenario.with_overrides(pairs) if pairs else scenario
+    except KeyError as err:
+        raise CliError(str(err.args[0])) from None
+    except ValidationError as err:
+        raise CliError("; ".join(describe_errors(err))) from None
+    except json.JSONDecodeError as err:
+        raise CliError(f"scenario file {path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from hexlab.kinematics import UnreachableFootError
+    from hexlab.simulate import simulate
+
+    if args.out and args.out.suffix.lower() not in (".csv", ".parquet", ".json"):
+        raise CliError(f"--out {args.out}: the extension must be .csv, .parquet or .json")
+    scenario = load_scenario(args.preset, args.scenario, args.overrides)
+    try:
+        result = simulate(scenario, kinematics_only=args.kinematics_only)
+    except UnreachableFootError as err:
+        raise CliError(str(err), EXIT_IMPOSSIBLE) from None
+    if args.out:
+        result.write(args.out)
+    text = json.dumps(result.summary, indent=2)
+    if args.summary:
+        args.summary.write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from server.app import serve
+
+    data_dir = args.data_dir or Path(os.environ.get("HEXLAB_DATA_DIR", "data"))
+    serve(host=args.host, port=args.port, lab_port=args.lab_port, data_dir=data_dir)
+    return 0

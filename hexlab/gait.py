@@ -1,0 +1,100 @@
+"""Periodic wave gaits of six legs for any duty factor in [1/2, 1), and the cycle clock.
+
+Phase (spec kinematics §3.3): a cycle is split into equal-time divisions; leg i lifts off at the
+cycle phase ``φ_i`` and swings for ``1 − DF`` of the cycle. The book's tables for DF = 1/2, 2/3
+and 3/4 are all reproduced by one rule: ``φ_1, φ_3, φ_5 = frac(DF), frac(2·DF), frac(3·DF)`` for
+the left legs front to rear, and each right leg half a cycle after its left partner. A swing
+window that would start before the run or end after it is dropped (the leg stays in support).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def wave_phases(duty_factor: float) -> FloatArray:
+    """Lift-off phases φ_1..φ_6 in [0, 1) of the book's wave gait."""
+    left = np.mod(np.array([1.0, 2.0, 3.0]) * duty_factor, 1.0)
+    phases = np.empty(6)
+    phases[0::2] = left
+    phases[1::2] = np.mod(left + 0.5, 1.0)
+    return np.where(np.isclose(phases, 1.0), 0.0, phases)
+
+
+@dataclass(frozen=True)
+class CycleClock:
+    """Cycle end times of a run: cycle k spans ``[ends[k-1], ends[k]]`` with ``ends[-1]`` = 0."""
+
+    ends: FloatArray
+
+    @property
+    def starts(self) -> FloatArray:
+        """Start time of each cycle (s)."""
+        return np.concatenate([[0.0], self.ends[:-1]])
+
+    @property
+    def cycles(self) -> int:
+        """Number of cycles n."""
+        return len(self.ends)
+
+    def phase(self, t: ArrayLike) -> FloatArray:
+        """Global gait phase Φ(t) = (k − 1) + (t − T_{k−1})/(T_k − T_{k−1}), in [0, n]."""
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.searchsorted(self.ends, t, side="left"), 0, self.cycles - 1)
+        start = self.starts[k]
+        return k + (t - start) / (self.ends[k] - start)
+
+    def time(self, phase: ArrayLike) -> FloatArray:
+        """Inverse of :meth:`phase`: the time at global phase Φ (s)."""
+        phase = np.asarray(phase, dtype=float)
+        k = np.clip(np.floor(phase).astype(int), 0, self.cycles - 1)
+        return self.starts[k] + (phase - k) * (self.ends[k] - self.starts[k])
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A regular gait: duty factor, per-leg lift-off phases, and a run of ``clock.cycles`` cycles."""
+
+    duty_factor: float
+    phases: FloatArray
+    clock: CycleClock
+
+    @classmethod
+    def wave(cls, duty_factor: float, clock: CycleClock, phases: ArrayLike | None = None) -> Gait:
+        """The book's wave gait, or user-given lift-off phases (legs 1..6, in [0, 1))."""
+        if not 0.5 <= duty_factor < 1.0:
+            raise ValueError(f"duty_factor = {duty_factor} is out of range [0.5, 1)")
+        ph = wave_phases(duty_factor) if phases is None else np.mod(np.asarray(phases, dtype=float), 1.0)
+        if ph.shape != (6,):
+            raise ValueError(f"phases must hold 6 values (legs 1..6), got {ph.shape}")
+        return cls(duty_factor=duty_factor, phases=ph, clock=clock)
+
+    @property
+    def swing_fraction(self) -> float:
+        """1 − DF: the part of each cycle a leg spends in the air."""
+        return 1.0 - self.duty_factor
+
+    def swing_windows(self, leg: int) -> list[tuple[float, float]]:
+        """Swing intervals (t_lift-off, t_touchdown) in s of leg ``leg`` (0-based), in time order."""
+        n = self.clock.cycles
+        windows = []
+        for k in range(-1, n + 1):
+            start = self.phases[leg] + k
+            end = start + self.swing_fraction
+            if start >= -1e-12 and end <= n + 1e-12:
+                windows.append((float(self.clock.time(max(start, 0.0))), float(self.clock.time(min(end, n)))))
+        return windows
+
+    def in_support(self, t: ArrayLike) -> NDArray[np.bool_]:
+        """Contact flags (..., 6): True where the leg is on the ground at time ``t``."""
+        t = np.asarray(t, dtype=float)
+        support = np.ones(t.shape + (6,), dtype=bool)
+        for leg in range(6):
+            for start, end in self.swing_windows(leg):
+                support[..., leg] &= ~((t > start + 1e-12) & (t < end - 1e-12))
+        return support

@@ -1,0 +1,470 @@
+"""Gait planning: trunk path, footholds on the terrain, swing and slip paths, joint trajectories.
+
+Everything is planned in the terrain frame G (the book's "dynamic" frame) and mapped to the world
+G0 at the end with A^{G0G}. The plan is analytic: trunk rates are sums of cubic STEPs with exact
+integrals (:class:`~hexlab.profiles.StepSum`), swing and slip paths are STEPs, so positions,
+velocities and accelerations of trunk and feet are exact; joint rates and accelerations follow
+from the leg Jacobian (:mod:`hexlab.kinematics`).
+
+Choices where the book is silent are listed in docs/physics.md ("Gait planning").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_z
+from hexlab.gait import CycleClock, Gait
+from hexlab.kinematics import (
+    aggregate_com,
+    inverse_kinematics,
+    joint_accelerations,
+    joint_rates,
+    relative_foot_motion,
+)
+from hexlab.profiles import StepSum, step, step_accel, step_rate
+from hexlab.robot import SIDE_SIGN, Robot
+from hexlab.scenario import Scenario
+from hexlab.terrain import FlatTerrain, Terrain
+
+FloatArray = NDArray[np.float64]
+DEG = math.pi / 180.0
+COXA_WARN_DEG = 75.0
+KNEE_RANGE_DEG = (0.0, 150.0)
+
+
+@dataclass(frozen=True)
+class TrunkState:
+    """Trunk pose and its rates at a batch of times, in G: P0, ṙ, r̈ (n, 3); η, η̇, η̈ (n, 3)."""
+
+    position: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+    eta: FloatArray
+    eta_rate: FloatArray
+    eta_accel: FloatArray
+
+    @property
+    def rotation(self) -> FloatArray:
+        """A^{G,L0} (n, 3, 3)."""
+        return bryant(self.eta[:, 0], self.eta[:, 1], self.eta[:, 2])
+
+    @property
+    def omega(self) -> FloatArray:
+        """Angular velocity of the trunk, G components (n, 3), rad/s."""
+        return np.einsum("nij,nj->ni", bryant_rates_matrix(self.eta), self.eta_rate)
+
+    @property
+    def omega_dot(self) -> FloatArray:
+        """Angular acceleration of the trunk, G components (n, 3), rad/s²."""
+        e, e_dot = bryant_rates_matrix(self.eta), bryant_rates_matrix_dot(self.eta, self.eta_rate)
+        return np.einsum("nij,nj->ni", e, self.eta_accel) + np.einsum("nij,nj->ni", e_dot, self.eta_rate)
+
+
+@dataclass(frozen=True)
+class MotionPlan:
+    """A planned run: every quantity a time series over ``t`` (n,), world frame G0, SI units.
+
+    Base: P0 position, A^{G0,L0}, velocity, acceleration, ω and ω̇ (world components). Legs:
+    joint angles ``q`` (n, 6, 3) as (θ1, β2, β3) and their rates; feet P_i3 with their velocities
+    and accelerations; ``contact`` (n, 6) support flags; ``com`` the aggregate COM. ``slip_velocity``
+    is each foot's support-phase slip velocity in G (n, 6, 3).
+    """
+
+    scenario: Scenario
+    robot: Robot
+    terrain: Terrain
+    gait: Gait
+    t: FloatArray
+    base_position: FloatArray
+    base_rotation: FloatArray
+    base_velocity: FloatArray
+    base_acceleration: FloatArray
+    omega: FloatArray
+    omega_dot: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    feet: FloatArray
+    feet_velocity: FloatArray
+    feet_acceleration: FloatArray
+    contact: NDArray[np.bool_]
+    slip_velocity: FloatArray
+    com: FloatArray
+    distance: float
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def cycle_ends(self) -> FloatArray:
+        """End time of each gait cycle (s)."""
+        return self.gait.clock.ends
+
+
+class PlanningError(ValueError):
+    """A request the planner cannot turn into a motion (names the leg and time where it can)."""
+
+
+def cycle_clock(scenario: Scenario) -> CycleClock:
+    """Cycle end times of spec §5.3 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
+    stride = scenario.gait.stroke / scenario.gait.duty_factor
+    period = stride / scenario.motion.speed
+    n = scenario.gait.cycles
+    ends = scenario.motion.ramp_time / 2.0 + period * np.arange(1, n + 1)
+    ends[-1] = n * period + scenario.motion.ramp_time
+    return CycleClock(ends=ends)
+
+
+def time_grid(scenario: Scenario, t_end: float) -> FloatArray:
+    """t = 0, h, 2h, … and the end time t3 itself when it is not a multiple of h."""
+    h = scenario.time_step
+    t = np.arange(int(math.floor(t_end / h + 1e-9)) + 1) * h
+    return t if t_end - t[-1] < 1e-9 else np.append(t, t_end)
+
+
+# ---- trunk --------------------------------------------------------------------------------------
+class TrunkPlan:
+    """The trunk's path in G, evaluable at any time: ramps, per-cycle pulses, turning, terrain."""
+
+    def __init__(self, scenario: Scenario, robot: Robot, terrain: Terrain, clock: CycleClock,
+                 neutral_feet: FloatArray) -> None:
+        m = scenario.motion
+        self.kind = m.kind
+        self.t_end = float(clock.ends[-1])
+        self.speed = StepSum()
+        self.speed.add(0.0, m.ramp_time, m.speed)
+        self.speed.add(self.t_end - m.ramp_time, self.t_end, -m.speed)
+        self.yaw0 = m.initial_yaw_deg * DEG
+        self.start = np.array([m.start_x, m.start_y])
+        heading = rot_z(self.yaw0)[:2, :2]
+        if m.kind == "crab":
+            self.direction = heading @ np.array([math.sin(m.crab_angle_deg * DEG), math.cos(m.crab_angle_deg * DEG)])
+        else:
+            self.direction = heading @ np.array([0.0, 1.0])
+        self.turn_sign = 1.0 if m.turn_direction == "left" else -1.0
+        self.radius = m.turn_radius
+        self.centre = self.start + self.radius * (heading @ np.array([-self.turn_sign, 0.0]))
+        # Per-cycle pulses of ż, α̇0, β̇0 peaking at mid-cycle with alternating signs (spec §5.2 b).
+        self.pulses = [StepSum() for _ in range(3)]
+        for k, (a, b) in enumerate(zip(clock.starts, clock.ends)):
+            sign = 1.0 if k % 2 == 0 else -1.0
+            mid = 0.5 * (a + b)
+            for pulse, peak in zip(self.pulses, (m.height_rate_peak, m.roll_rate_peak, m.pitch_rate_peak)):
+                pulse.add(a, mid, sign * peak)
+                pulse.add(mid, b, -sign * peak)
+        self.eta0 = np.array([m.initial_roll_deg * DEG, m.initial_pitch_deg * DEG, self.yaw0])
+        self.tilt = m.tilt_to_ground and m.kind == "straight"
+        self.ground = GroundProfile(self, terrain, neutral_feet, scenario.gait.stroke / scenario.gait.duty_factor,
+                                    enabled=m.follow_terrain)
+        self.z0 = self.ground.height(0.0) + scenario.stance.body_height
+
+    def path(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """P0's ground position (m, (n, 2)) and yaw (rad) at path distance ``s`` (m)."""
+        s = np.asarray(s, dtype=float)
+        if self.kind != "turning":
+            return self.start + s[:, None] * self.direction, np.full(s.shape, self.yaw0)
+        angle = self.turn_sign * s / self.radius
+        rel = np.einsum("nij,j->ni", rot_z(angle)[:, :2, :2], self.start - self.centre)
+        return self.centre + rel, self.yaw0 + angle
+
+    def evaluate(self, t: FloatArray) -> TrunkState:
+        """Pose and rates at times ``t`` (n,)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        s, u, u_dot = self.speed.integral(t), self.speed.value(t), self.speed.rate(t)
+        xy, yaw = self.path(s)
+        if self.kind == "turning":
+            rel = xy - self.centre
+            perp = self.turn_sign * np.stack([-rel[:, 1], rel[:, 0]], axis=-1) / self.radius
+            vel_xy = u[:, None] * perp
+            acc_xy = u_dot[:, None] * perp - (u / self.radius)[:, None] ** 2 * rel
+            yaw_rate, yaw_acc = self.turn_sign * u / self.radius, self.turn_sign * u_dot / self.radius
+        else:
+            vel_xy, acc_xy = u[:, None] * self.direction, u_dot[:, None] * self.direction
+            yaw_rate, yaw_acc = np.zeros_like(t), np.zeros_like(t)
+        g, g1, g2, g3 = self.ground.derivatives(s)
+        zp = self.pulses[0]
+        z = self.z0 + zp.integral(t) + g - self.ground.height(0.0)
+        z_rate = zp.value(t) + g1 * u
+        z_acc = zp.rate(t) + g2 * u * u + g1 * u_dot
+        roll, pitch = self.pulses[1], self.pulses[2]
+        eta = np.stack([self.eta0[0] + roll.integral(t), self.eta0[1] + pitch.integral(t), yaw], axis=-1)
+        eta_rate = np.stack([roll.value(t), pitch.value(t), yaw_rate], axis=-1)
+        eta_acc = np.stack([roll.rate(t), pitch.rate(t), yaw_acc], axis=-1)
+        if self.tilt:
+            # pitch up with the smoothed ground slope along the path: α = atan(g'(s))
+            den = 1.0 + g1 * g1
+            eta[:, 0] += np.arctan(g1)
+            eta_rate[:, 0] += g2 * u / den
+            eta_acc[:, 0] += (g3 * u * u + g2 * u_dot) / den - 2.0 * g1 * (g2 * u) ** 2 / den**2
+        return TrunkState(
+            position=np.column_stack([xy, z]),
+            velocity=np.column_stack([vel_xy, z_rate]),
+            acceleration=np.column_stack([acc_xy, z_acc]),
+            eta=eta, eta_rate=eta_rate, eta_accel=eta_acc,
+        )
+
+    def ground_pose(self, t: float) -> tuple[FloatArray, float]:
+        """P0's ground position (2,) and yaw at one time ``t`` (clamped to the run)."""
+        s = self.speed.integral(np.array([min(max(t, 0.0), self.t_end)]))
+        xy, yaw = self.path(s)
+        return xy[0], float(yaw[0])
+
+
+class GroundProfile:
+    """The ground height under the body along the path, smoothed over about half a stride.
+
+    g(s) is the mean terrain height at the six neutral foot positions when P0 has travelled s,
+    smoothed with a Gaussian of σ = stride/3 in s; its derivatives feed the body height (and the
+    optional tilt). On planar terrain (and Method I) it is zero.
+    """
+
+    def __init__(self, trunk: TrunkPlan, terrain: Terrain, neutral_feet: FloatArray, stride: float,
+                 enabled: bool) -> None:
+        self.flat = isinstance(terrain, FlatTerrain) or not enabled
+        if self.flat:
+            return
+        ds = 0.005
+        total = float(trunk.speed.integral(np.array([trunk.t_end]))[0])
+        pad = 3.0 * stride
+        self.s = np.arange(-pad, total + pad + ds, ds)
+        xy, yaw = trunk.path(self.s)
+        rot = rot_z(yaw)[:, :2, :2]
+        feet = xy[:, None, :] + np.einsum("nij,lj->nli", rot, neutral_feet[:, :2])
+        raw = terrain.height(feet[..., 0], feet[..., 1]).mean(axis=1)
+        sigma = max(stride / 3.0, 0.02)
+        half = int(3 * sigma / ds)
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * ds / sigma) ** 2)
+        kernel /= kernel.sum()
+        smooth = np.convolve(np.pad(raw, half, mode="edge"), kernel, mode="valid")
+        self.values = [smooth]
+        for _ in range(3):
+            self.values.append(np.gradient(self.values[-1], ds))
+
+    def height(self, s: float) -> float:
+        """Smoothed ground height at path distance ``s`` (m)."""
+        return 0.0 if self.flat else float(np.interp(s, self.s, self.values[0]))
+
+    def derivatives(self, s: FloatArray) -> tuple[FloatArray, ...]:
+        """g, g', g'', g''' at path distances ``s``."""
+        if self.flat:
+            zero = np.zeros_like(s)
+            return zero, zero, zero, zero
+        return tuple(np.interp(s, self.s, v) for v in self.values)
+
+
+# ---- feet ---------------------------------------------------------------------------------------
+def neutral_feet(scenario: Scenario, robot: Robot) -> FloatArray:
+    """Neutral foot points from P0 in L0 (6, 3): in the leg plane at ``spread``, ``body_height`` down."""
+    st = scenario.stance
+    coxa = st.coxa_deg
+    if coxa is None:
+        coxa = 90.0 - scenario.motion.crab_angle_deg if scenario.motion.kind == "crab" else 0.0
+    rot = rot_z(coxa * DEG)[:2, :2]
+    planar = np.stack([SIDE_SIGN * st.spread, np.full(6, robot.lateral_offset)], axis=-1) @ rot.T
+    feet = np.column_stack([robot.hip_array[:, :2] + planar, np.full(6, -st.body_height)])
+    if st.shift is not None:
+        feet[:, 1] += st.shift
+        return feet
+    # centre the stance under the COM of the neutral posture (the payload sits forward)
+    for _ in range(3):
+        com = aggregate_com(robot, inverse_kinematics(robot, feet, times=np.array(0.0)))
+        feet[:, :2] += com[:2] - feet[:, :2].mean(axis=0)
+    return feet
+
+
+@dataclass
+class _FootPath:
+    """Position, velocity and acceleration of one foot on the time grid (G)."""
+
+    p: FloatArray
+    v: FloatArray
+    a: FloatArray
+    slip: FloatArray
+
+
+def plan(scenario: Scenario) -> MotionPlan:
+    """Plan the whole run of ``scenario``: trunk, footholds, swings, slip, IK, rates, COM.
+
+    Raises :class:`~hexlab.kinematics.UnreachableFootError` (naming leg and time) when a planned
+    foot cannot be reached, and :class:`PlanningError` for other impossible requests.
+    """
+    robot = scenario.robot.build()
+    terrain = scenario.terrain.build()
+    clock = cycle_clock(scenario)
+    gait = Gait.wave(scenario.gait.duty_factor, clock, scenario.gait.phase_offsets)
+    neutral = neutral_feet(scenario, robot)
+    trunk = TrunkPlan(scenario, robot, terrain, clock, neutral)
+    t = time_grid(scenario, float(clock.ends[-1]))
+    state = trunk.evaluate(t)
+    warnings: list[str] = []
+    paths = [_plan_foot(scenario, terrain, gait, trunk, neutral[i], i, t, warnings) for i in range(6)]
+    feet = np.stack([p.p for p in paths], axis=1)
+    feet_v = np.stack([p.v for p in paths], axis=1)
+    feet_a = np.stack([p.a for p in paths], axis=1)
+    slip = np.stack([p.slip for p in paths], axis=1)
+
+    rot = state.rotation
+    k, k_dot, k_ddot = relative_foot_motion(
+        rot, state.omega, state.omega_dot, feet - state.position[:, None, :],
+        feet_v - state.velocity[:, None, :], feet_a - state.acceleration[:, None, :])
+    q = inverse_kinematics(robot, k, times=t)
+    qd = joint_rates(robot, q, k_dot)
+    qdd = joint_accelerations(robot, q, qd, k_ddot)
+    warnings += _joint_range_warnings(q, t)
+
+    world = terrain.orientation
+    base_rot = world @ rot
+    com_body = aggregate_com(robot, q)
+    base_pos = state.position @ world.T
+    return MotionPlan(
+        scenario=scenario, robot=robot, terrain=terrain, gait=gait, t=t,
+        base_position=base_pos,
+        base_rotation=base_rot,
+        base_velocity=state.velocity @ world.T,
+        base_acceleration=state.acceleration @ world.T,
+        omega=state.omega @ world.T,
+        omega_dot=state.omega_dot @ world.T,
+        q=q, qd=qd, qdd=qdd,
+        feet=feet @ world.T, feet_velocity=feet_v @ world.T, feet_acceleration=feet_a @ world.T,
+        contact=gait.in_support(t),
+        slip_velocity=slip,
+        com=base_pos + np.einsum("nij,nj->ni", base_rot, com_body),
+        distance=float(trunk.speed.integral(np.array([t[-1]]))[0]),
+        warnings=warnings,
+    )
+
+
+def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPlan, neutral: FloatArray,
+               leg: int, t: FloatArray, warnings: list[str]) -> _FootPath:
+    """Footholds, support slip and swing paths of one leg on the grid ``t`` (G)."""
+    g, sl = scenario.gait, scenario.slip
+    method1 = scenario.terrain.landing_heights is not None
+    clock = gait.clock
+    swings = gait.swing_windows(leg)
+    out = _FootPath(*(np.zeros((len(t), 3)) for _ in range(4)))
+
+    def foothold(time: float, z_prev: float | None, swing_index: int) -> FloatArray:
+        xy, yaw = trunk.ground_pose(time)
+        point = xy + rot_z(yaw)[:2, :2] @ neutral[:2]
+        if method1:
+            table = scenario.terrain.landing_heights
+            z = 0.0 if z_prev is None else z_prev + table[leg][swing_index]
+        else:
+            z = float(terrain.height(point[0], point[1]))
+        return np.array([point[0], point[1], z])
+
+    def mid_support(phase_start: float) -> float:
+        """Time of the middle of a support phase that starts at ``phase_start`` (clamped to the run)."""
+        return float(clock.time(np.clip(phase_start + gait.duty_factor / 2.0, 0.0, clock.cycles)))
+
+    first_lift = clock.phase(swings[0][0]) if swings else clock.cycles
+    hold = foothold(mid_support(float(first_lift) - gait.duty_factor), None, 0)
+    support_start = 0.0
+    boundaries = [*swings, (float(t[-1]), float(t[-1]))]
+    for index, (lift, land) in enumerate(boundaries):
+        _fill_support(out, t, hold, support_start, lift, sl.speed, sl.angle_deg * DEG, sl.ramp_fraction)
+        if index == len(swings):
+            break
+        lift_point = hold + _slip_offset(lift, support_start, lift, sl.speed, sl.angle_deg * DEG, sl.ramp_fraction)
+        landing = foothold(mid_support(float(clock.phase(land))), lift_point[2], index)
+        if method1:
+            rise = max(scenario.terrain.swing_heights[leg][index] if scenario.terrain.swing_heights else g.swing_height,
+                       landing[2] - lift_point[2], 0.0)
+        else:
+            highest = terrain.max_height_on_segment(lift_point[:2], landing[:2])
+            rise = max(highest - lift_point[2], landing[2] - lift_point[2], 0.0) + g.swing_height
+        apex = rise + g.clearance
+        lifted = _fill_swing(out, t, terrain if not method1 else None, lift_point, landing, lift, land, apex,
+                             g.swing_rise_fraction)
+        if lifted:
+            warnings.append(f"leg {leg + 1}: swing at t = {lift:.2f}–{land:.2f} s lifts before it moves, "
+                            "to clear the ground on its path")
+        hold, support_start = landing, land
+    return out
+
+
+def _slip_offset(time: float, start: float, end: float, speed: float, angle: float, frac: float) -> FloatArray:
+    """Slip displacement (G) at ``time`` since the support phase began at ``start``."""
+    return _slip_profile(start, end, speed, frac, angle, np.array([time]))[0][0]
+
+
+def _slip_profile(start: float, end: float, speed: float, frac: float, angle: float,
+                  times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Displacement, velocity and acceleration (n, 3) of the book's slip (§5.7) over one support."""
+    direction = np.array([math.cos(angle), math.sin(angle), 0.0])
+    if speed == 0.0 or end - start <= 1e-9:
+        zero = np.zeros((len(times), 3))
+        return zero, zero, zero
+    ramp = frac * (end - start)
+    profile = StepSum(t_ref=start)
+    profile.add(start, start + ramp, speed)
+    profile.add(end - ramp, end, -speed)
+    return (profile.integral(times)[:, None] * direction, profile.value(times)[:, None] * direction,
+            profile.rate(times)[:, None] * direction)
+
+
+def _fill_support(out: _FootPath, t: FloatArray, hold: FloatArray, start: float, end: float,
+                  speed: float, angle: float, frac: float) -> None:
+    sel = (t >= start - 1e-12) & (t <= end + 1e-12)
+    disp, vel, acc = _slip_profile(start, end, speed, frac, angle, t[sel])
+    out.p[sel], out.v[sel], out.a[sel], out.slip[sel] = hold + disp, vel, acc, vel
+
+
+def _fill_swing(out: _FootPath, t: FloatArray, terrain: Terrain | None, lift: FloatArray, land: FloatArray,
+                t0: float, t1: float, apex: float, kappa: float) -> bool:
+    """Write the swing path (spec §5.5) and return True if it had to lift before moving.
+
+    The progression along the chord is one STEP over the whole swing and the height a
+    rise–hold–descend profile (A.48–A.56). If that path would cut the ground (a stair edge near
+    lift-off or touchdown), the progression is delayed to the hold phase instead.
+    """
+    duration = t1 - t0
+    ta, tb = t0 + kappa * duration, t1 - kappa * duration
+    lifted = False
+    if terrain is not None:
+        probe = np.linspace(t0, t1, 81)[1:-1]
+        pos, _, _ = _swing_path(lift, land, t0, t1, ta, tb, apex, probe, t0, t1)
+        if np.any(pos[:, 2] < terrain.height(pos[:, 0], pos[:, 1]) - 1e-9):
+            lifted = True
+    m0, m1 = (ta, tb) if lifted else (t0, t1)
+    sel = (t > t0) & (t < t1)
+    out.p[sel], out.v[sel], out.a[sel] = _swing_path(lift, land, t0, t1, ta, tb, apex, t[sel], m0, m1)
+    out.slip[sel] = 0.0
+    return lifted
+
+
+def _swing_path(lift: FloatArray, land: FloatArray, t0: float, t1: float, ta: float, tb: float, apex: float,
+                times: FloatArray, m0: float, m1: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    chord = land - lift
+    f, fd, fdd = step(times, m0, 0.0, m1, 1.0), step_rate(times, m0, 0.0, m1, 1.0), step_accel(times, m0, 0.0, m1, 1.0)
+    drop = apex - chord[2]
+    z = step(times, t0, 0.0, ta, apex) - step(times, tb, 0.0, t1, drop)
+    zd = step_rate(times, t0, 0.0, ta, apex) - step_rate(times, tb, 0.0, t1, drop)
+    zdd = step_accel(times, t0, 0.0, ta, apex) - step_accel(times, tb, 0.0, t1, drop)
+    pos = lift + f[:, None] * np.array([chord[0], chord[1], 0.0])
+    pos[:, 2] = lift[2] + z
+    vel = fd[:, None] * np.array([chord[0], chord[1], 0.0])
+    vel[:, 2] = zd
+    acc = fdd[:, None] * np.array([chord[0], chord[1], 0.0])
+    acc[:, 2] = zdd
+    return pos, vel, acc
+
+
+def _joint_range_warnings(q: FloatArray, t: FloatArray) -> list[str]:
+    """Warnings where a joint leaves the range the book calls reasonable (spec §6.4)."""
+    out = []
+    coxa = np.abs(q[..., 0]) / DEG
+    knee = SIDE_SIGN * q[..., 2] / DEG
+    for leg in range(6):
+        if coxa[:, leg].max() > COXA_WARN_DEG:
+            k = int(coxa[:, leg].argmax())
+            out.append(f"leg {leg + 1}: coxa angle reaches {coxa[k, leg]:.1f}° at t = {t[k]:.2f} s (beyond ±{COXA_WARN_DEG:.0f}°)")
+        lo, hi = KNEE_RANGE_DEG
+        bad = (knee[:, leg] < lo) | (knee[:, leg] > hi)
+        if bad.any():
+            k = int(np.argmax(bad))
+            out.append(f"leg {leg + 1}: knee angle {knee[k, leg]:.1f}° at t = {t[k]:.2f} s is outside [{lo:.0f}°, {hi:.0f}°]")
+    return out

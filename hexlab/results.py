@@ -1,0 +1,107 @@
+"""A run's result: columnar time series, a summary dict, and writers for CSV, Parquet and JSON.
+
+Column names and summary keys are a contract (ARCHITECTURE.md): ``t``; ``base_x/y/z`` (P0 in
+G0); ``base_qw/qx/qy/qz`` (L0 in G0); ``q{i}_coxa`` … with prefixes ``qd``, ``qdd``;
+``foot{i}_x/_y/_z``; ``contact{i}``; ``f{i}_x/_y/_z`` (ground force on foot i, N, G0);
+``tau{i}_coxa`` … (N·m, actuator on child link); ``com_x/_y/_z``; ``power_W``; ``ssm_m``,
+``nesm_m``, ``dgsm``, ``zmp_x``, ``zmp_y``. Dynamics columns are absent from kinematics-only runs.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexlab.robot import JOINT_NAMES
+from hexlab.scenario import Scenario
+
+FORMATS = ("csv", "parquet", "json")
+
+
+def joint_columns(prefix: str) -> list[str]:
+    """``{prefix}{i}_{coxa,femur,tibia}`` for legs 1..6, leg-major."""
+    return [f"{prefix}{i}_{j}" for i in range(1, 7) for j in JOINT_NAMES]
+
+
+def leg_columns(prefix: str, suffixes: tuple[str, ...] = ("_x", "_y", "_z")) -> list[str]:
+    """``{prefix}{i}{suffix}`` for legs 1..6, leg-major."""
+    return [f"{prefix}{i}{s}" for i in range(1, 7) for s in suffixes]
+
+
+@dataclass
+class Result:
+    """Series (name → 1-D array, one row per time step), summary, and the scenario that made them."""
+
+    scenario: Scenario
+    series: dict[str, NDArray[Any]]
+    summary: dict[str, Any]
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of rows."""
+        return len(self.series["t"])
+
+    def to_csv(self) -> str:
+        """The series as CSV text with a header row."""
+        names = list(self.series)
+        table = np.column_stack([np.asarray(self.series[n], dtype=float) for n in names])
+        buf = io.StringIO()
+        buf.write(",".join(names) + "\n")
+        np.savetxt(buf, table, delimiter=",", fmt="%.9g")
+        return buf.getvalue()
+
+    def to_parquet(self) -> bytes:
+        """The series as a Parquet file (bytes)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table({n: np.asarray(v) for n, v in self.series.items()})
+        sink = io.BytesIO()
+        pq.write_table(table, sink)
+        return sink.getvalue()
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"summary": …, "series": {column: [values]}, "scenario": …}``, JSON-safe."""
+        return {
+            "summary": self.summary,
+            "series": {n: [_finite(x) for x in np.asarray(v).tolist()] for n, v in self.series.items()},
+            "scenario": self.scenario.model_dump(mode="json"),
+        }
+
+    def write(self, path: str | Path) -> Path:
+        """Write the series to ``path``; the format follows the extension (.csv, .parquet, .json)."""
+        path = Path(path)
+        kind = path.suffix.lower().lstrip(".")
+        if kind not in FORMATS:
+            raise ValueError(f"output {path}: extension .{kind} is not one of .csv, .parquet, .json")
+        if kind == "csv":
+            path.write_text(self.to_csv())
+        elif kind == "parquet":
+            path.write_bytes(self.to_parquet())
+        else:
+            path.write_text(json.dumps(self.to_json()))
+        return path
+
+
+def _finite(x: Any) -> Any:
+    """JSON has no NaN or infinity: map them to None."""
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def json_safe(value: Any) -> Any:
+    """Recursively replace non-finite floats by None and numpy scalars by Python ones."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    return _finite(value)

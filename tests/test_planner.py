@@ -1,0 +1,166 @@
+"""The gait planner: book presets, stance and swing feet, FK through pinocchio, rates, errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hexlab import presets
+from hexlab.pipeline import pinocchio_states, robot_model
+from hexlab.planner import MotionPlan, plan
+from hexlab.scenario import Scenario
+
+DEG = np.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def plans() -> dict[str, MotionPlan]:
+    return {name: plan(presets.load(name)) for name in presets.names()}
+
+
+def test_book_cycle_times_within_one_step(plans: dict[str, MotionPlan]) -> None:
+    for name, book, h in (("book-3.3.1", [2.45, 2.05, 2.45], 0.05), ("book-3.3.2", [2.05, 1.80, 2.05], 0.01)):
+        durations = np.diff(np.concatenate([[0.0], plans[name].cycle_ends]))
+        np.testing.assert_allclose(durations, book, atol=h + 1e-9)
+
+
+def test_book_distances_are_n_strides(plans: dict[str, MotionPlan]) -> None:
+    assert plans["book-3.3.1"].distance == pytest.approx(3 * 0.15 / 0.5)
+    assert plans["book-3.3.2"].distance == pytest.approx(3 * 0.028733 / 0.75)
+    base = plans["book-3.3.1"].base_position
+    assert base[-1, 1] - base[0, 1] == pytest.approx(0.9, abs=1e-9)
+
+
+def test_book_332_leg3_ranges(plans: dict[str, MotionPlan]) -> None:
+    """Book Fig. 3.17: β32 ∈ (−22.5°, −7.5°) and β33 ∈ (−87.5°, −45°) for leg 3.
+
+    Three of the four range ends agree within 5°. The extended end of β33 reaches −55.8° against
+    the book's −45° (docs/physics.md, "Book case 3.3.2 joint ranges"): our leg stroke is the
+    stride the timing implies, and the book's plot suggests a longer radial travel.
+    """
+    q = plans["book-3.3.2"].q[:, 2] / DEG
+    assert abs(q[:, 1].min() - (-22.5)) <= 5.0 and abs(q[:, 1].max() - (-7.5)) <= 5.0
+    assert abs(q[:, 2].min() - (-87.5)) <= 5.0
+    assert abs(q[:, 2].max() - (-45.0)) <= 11.0
+    assert np.ptp(q[:, 0]) < 2.0  # θ31 nearly constant: the leg plane contains the crab direction
+
+
+def test_stance_feet_stay_put_and_swing_feet_clear_the_ground(plans: dict[str, MotionPlan]) -> None:
+    for name, motion in plans.items():
+        world = motion.terrain.orientation
+        feet_g = motion.feet @ world
+        for leg in range(6):
+            down = motion.contact[:, leg]
+            steps = np.flatnonzero(down[1:] & down[:-1])
+            moved = np.linalg.norm(feet_g[steps + 1, leg] - feet_g[steps, leg], axis=-1)
+            assert moved.max(initial=0.0) < 1e-9, (name, leg)
+            if motion.scenario.terrain.landing_heights is None:
+                air = ~down
+                ground = motion.terrain.height(feet_g[air, leg, 0], feet_g[air, leg, 1])
+                assert np.all(feet_g[air, leg, 2] >= ground - 1e-9), (name, leg)
+                on = motion.terrain.height(feet_g[down, leg, 0], feet_g[down, leg, 1])
+                np.testing.assert_allclose(feet_g[down, leg, 2], on, atol=1e-9)
+
+
+def test_slip_is_bounded_by_speed_times_time() -> None:
+    scenario = presets.load("tripod-flat").with_overrides({"slip.speed": 0.004, "slip.angle_deg": 30.0})
+    motion = plan(scenario)
+    feet = motion.feet
+    for leg in range(6):
+        down = motion.contact[:, leg]
+        steps = np.flatnonzero(down[1:] & down[:-1])
+        step = np.linalg.norm(feet[steps + 1, leg] - feet[steps, leg], axis=-1)
+        assert step.max() <= 0.004 * scenario.time_step + 1e-12
+        assert step.max() > 0.5 * 0.004 * scenario.time_step  # it really slips
+        direction = (feet[steps + 1, leg] - feet[steps, leg])[step > 1e-9]
+        angles = np.arctan2(direction[:, 1], direction[:, 0])
+        np.testing.assert_allclose(angles, 30 * DEG, atol=1e-6)
+
+
+def test_pinocchio_fk_of_planned_joints_reproduces_the_feet(plans: dict[str, MotionPlan]) -> None:
+    for motion in plans.values():
+        rm = robot_model(motion.robot)
+        q, _, _ = pinocchio_states(rm, motion)
+        data = rm.model.createData()
+        for k in range(0, len(motion.t), max(1, len(motion.t) // 25)):
+            pin.framesForwardKinematics(rm.model, data, q[k])
+            for i, frame in enumerate(rm.foot_frames):
+                np.testing.assert_allclose(data.oMf[frame].translation, motion.feet[k, i], atol=1e-9)
+
+
+def test_analytic_rates_match_finite_differences_of_the_plan() -> None:
+    scenario = presets.load("turning-left").with_overrides({"time_step": 0.002, "motion.roll_rate_peak": 0.02,
+                                                             "motion.height_rate_peak": 0.003})
+    motion = plan(scenario)
+    h = scenario.time_step
+    q = motion.q
+    fd = (q[2:] - q[:-2]) / (2 * h)
+    fdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / h**2
+    # q̈ jumps where a STEP starts or ends (spec §5.1); a central difference straddling such an
+    # instant is off by O(h·jump), so compare on the samples whose neighbourhood is smooth
+    jump = np.abs(np.diff(motion.qdd, axis=0)).max(axis=(1, 2))
+    ok = (jump[1:] < 3.0) & (jump[:-1] < 3.0)
+    assert ok.mean() > 0.95
+    # truncation error of the differences: h²/6·|q⃛| ≤ 1e-3 rad/s here
+    np.testing.assert_allclose(motion.qd[1:-1][ok], fd[ok], atol=2e-3)
+    np.testing.assert_allclose(motion.qdd[1:-1][ok], fdd[ok], atol=0.1)
+    # everywhere: a central difference across a jump J of q̈ is off by at most h·J/2
+    np.testing.assert_allclose(motion.qd[1:-1], fd, atol=0.5 * h * jump.max() + 2e-3)
+    np.testing.assert_allclose(motion.base_velocity[1:-1], (motion.base_position[2:] - motion.base_position[:-2]) / (2 * h), atol=1e-5)
+
+
+def test_crab_moves_at_the_crab_angle(plans: dict[str, MotionPlan]) -> None:
+    motion = plans["bank-crab"]
+    travel = (motion.base_position[-1] - motion.base_position[0]) @ motion.terrain.orientation
+    assert np.degrees(np.arctan2(travel[0], travel[1])) == pytest.approx(70.0, abs=1e-6)
+
+
+def test_turning_follows_its_radius(plans: dict[str, MotionPlan]) -> None:
+    motion = plans["turning-left"]
+    centre = np.array([-1.5, 0.0])  # left of the start, heading +Y
+    radius = np.linalg.norm(motion.base_position[:, :2] - centre, axis=1)
+    np.testing.assert_allclose(radius, 1.5, atol=1e-9)
+    heading = np.arctan2(-motion.base_rotation[:, 0, 1], motion.base_rotation[:, 1, 1])
+    assert heading[-1] == pytest.approx(motion.distance / 1.5, abs=1e-9)  # CCW yaw = arc / radius
+
+
+def test_staircase_is_climbed(plans: dict[str, MotionPlan]) -> None:
+    motion = plans["stairs-up"]
+    assert motion.base_position[-1, 2] - motion.base_position[0, 2] >= 0.05 - 1e-3
+    assert motion.feet[-1, :, 2].max() >= 0.10 - 1e-9  # front feet stand on the second step
+
+
+@pytest.mark.parametrize("name", ["slope-up", "bank-crab", "rough-ground", "stairs-up"])
+def test_terrain_presets_run_to_the_end(plans: dict[str, MotionPlan], name: str) -> None:
+    motion = plans[name]
+    assert motion.t[-1] == pytest.approx(motion.cycle_ends[-1])
+    assert np.isfinite(motion.q).all()
+
+
+@pytest.mark.parametrize(("overrides", "pattern"), [
+    (["gait.stroke=0.2", "motion.speed=0.2", "gait.duty_factor=0.5"], r"leg \d \(.*\) cannot reach .* at t = \d+\.\d+ s"),
+    (["stance.body_height=0.2", "stance.spread=0.27"], r"leg \d .* at t = 0\.000 s"),
+])
+def test_unreachable_request_exits_with_leg_and_time(overrides: list[str], pattern: str) -> None:
+    args = [sys.executable, "-m", "hexlab.cli", "simulate", "--preset", "tripod-flat", "--kinematics-only"]
+    for o in overrides:
+        args += ["--set", o]
+    proc = subprocess.run(args, capture_output=True, text=True)
+    assert proc.returncode == 3
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    import re
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+def test_scenario_round_trips_and_names_bad_fields() -> None:
+    scenario = presets.load("book-3.3.1")
+    assert Scenario.model_validate_json(scenario.model_dump_json()) == scenario
+    with pytest.raises(ValueError, match=r"gait.duty_factor"):
+        scenario.with_overrides({"gait.duty_factor": 0.3})
+    with pytest.raises(KeyError, match="no field 'speeed'"):
+        scenario.with_overrides({"motion.speeed": 1})

@@ -1,0 +1,83 @@
+"""Inverse dynamics with foot contact: joint torques as an affine function of the foot forces.
+
+With pinocchio's RNEA (gravity included) the floating-base equation of motion is
+``rnea(q, v, a) = Sᵀτ + Σ_i J_iᵀ w_i`` with the ground wrench ``w_i = [F_i; T_i]`` on foot i
+(world-aligned axes at P_i3) and the contact moment ``T_i = Γ_i F_i`` (spec dynamics §4.3, §5.6).
+So, per step,
+
+* the six base rows are the whole-system Newton–Euler balance ``Σ_i K_i[0:6] F_i = rnea[0:6]``,
+* the joint rows give ``τ = V + U·F`` with ``V = rnea[joints]`` and ``U_i = −K_i[joints of leg i]``,
+
+where ``K_i = J_v,iᵀ + J_ω,iᵀ Γ_i`` (:func:`force_to_generalized`). Swinging legs' inertia is in
+RNEA through their planned q̇, q̈. τ is the torque the actuator applies to the child link.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from hexlab.model import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+
+def force_to_generalized(jacobian: FloatArray, gamma: FloatArray) -> FloatArray:
+    """Map a foot force F (3,) to generalized forces: ``K = J_vᵀ + J_ωᵀ·Γ`` (nv, 3).
+
+    ``jacobian`` is the 6×nv frame Jacobian of the foot in LOCAL_WORLD_ALIGNED (rows linear,
+    angular); ``gamma`` the 3×3 contact-moment map with T = Γ·F (N·m per N).
+    """
+    return jacobian[:3].T + jacobian[3:].T @ gamma
+
+
+@dataclass(frozen=True)
+class AffineTorques:
+    """One time step: τ = V + U·F per leg, and the base balance ``A_base·F = b_base``.
+
+    ``V`` (6, 3) N·m; ``U`` (6, 3, 3) N·m/N (leg i's torques from its own foot force);
+    ``A_base`` (6, 6, 3) the base rows of each foot's K_i; ``b_base`` (6,) = rnea[0:6] (base-local
+    axes, N and N·m). ``centroidal`` is pinocchio's h_G = (m·v_com, k_G) and ``centroidal_rate``
+    its time derivative, world axes about the COM.
+    """
+
+    V: FloatArray
+    U: FloatArray
+    A_base: FloatArray
+    b_base: FloatArray
+    com: FloatArray
+    centroidal: FloatArray
+    centroidal_rate: FloatArray
+
+
+class InverseDynamics:
+    """RNEA and foot Jacobians of a :class:`~hexlab.model.RobotModel`, one step at a time."""
+
+    def __init__(self, robot_model: RobotModel) -> None:
+        self.rm = robot_model
+        self.model = robot_model.model
+        self.data = self.model.createData()
+        self.joint_rows = robot_model.v_index  # (6, 3)
+
+    def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
+        """Affine torque map at configuration ``q``, velocity ``v``, acceleration ``a`` (pinocchio
+        conventions) with contact-moment maps ``gammas`` (6, 3, 3)."""
+        model, data = self.model, self.data
+        rnea = pin.rnea(model, data, q, v, a).copy()
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        U = np.empty((6, 3, 3))
+        A_base = np.empty((6, 6, 3))
+        for i, frame in enumerate(self.rm.foot_frames):
+            jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            k = force_to_generalized(jac, gammas[i])
+            A_base[i] = k[:6]
+            U[i] = -k[self.joint_rows[i]]
+        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+        return AffineTorques(
+            V=rnea[self.joint_rows], U=U, A_base=A_base, b_base=rnea[:6],
+            com=data.com[0].copy(), centroidal=data.hg.vector.copy(), centroidal_rate=data.dhg.vector.copy(),
+        )

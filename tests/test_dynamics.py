@@ -1,0 +1,163 @@
+"""Inverse dynamics and force distribution: hand-checkable statics, balance, book targets, trends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hexlab import presets
+from hexlab.contact import friction_pyramid
+from hexlab.distribution import FootConstraints, distribute
+from hexlab.dynamics import InverseDynamics, force_to_generalized
+from hexlab.frames import bryant
+from hexlab.kinematics import inverse_kinematics
+from hexlab.model import RobotModel
+from hexlab.planner import neutral_feet
+from hexlab.results import Result
+from hexlab.robot import GRAVITY, Robot
+from hexlab.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, Result]:
+    return {name: simulate(presets.load(name)) for name in ("tripod-flat", "book-3.3.1")}
+
+
+def _standing(robot: Robot, rm: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    feet = neutral_feet(presets.load("tripod-flat"), robot)
+    q = inverse_kinematics(robot, feet)
+    config = rm.configuration(np.array([0.0, 0.0, 0.11]), np.eye(3), q)
+    return config, feet
+
+
+def test_force_to_generalized_is_j_transpose_of_the_wrench(robot_model: RobotModel) -> None:
+    rng = np.random.default_rng(5)
+    jac = rng.normal(size=(6, 24))
+    gamma = rng.normal(size=(3, 3))
+    force = rng.normal(size=3)
+    wrench = np.concatenate([force, gamma @ force])
+    np.testing.assert_allclose(force_to_generalized(jac, gamma) @ force, jac.T @ wrench, atol=1e-12)
+
+
+def test_static_stance_balances_the_weight_and_matches_gravity_torques(robot: Robot, robot_model: RobotModel) -> None:
+    config, _ = _standing(robot, robot_model)
+    zero = np.zeros(robot_model.model.nv)
+    dyn = InverseDynamics(robot_model)
+    step = dyn.step(config, zero, zero, np.zeros((6, 3, 3)))
+    up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
+    stance = np.ones(6, dtype=bool)
+    dist = distribute(step, stance, FootConstraints(friction_pyramid(0.3, up), up), 6.0)
+    assert dist.feasible
+    np.testing.assert_allclose(dist.forces.sum(axis=0), [0.0, 0.0, robot.mass * GRAVITY], atol=1e-7)
+    # second route: pinocchio's static torque with the same foot forces as external forces
+    model, data = robot_model.model, robot_model.data
+    pin.framesForwardKinematics(model, data, config)
+    fext = pin.StdVec_Force()
+    for _ in range(model.njoints):
+        fext.append(pin.Force.Zero())
+    for i, frame in enumerate(robot_model.foot_frames):
+        joint = model.frames[frame].parentJoint
+        placement = data.oMi[joint]
+        f_world = pin.Force(dist.forces[i], np.cross(data.oMf[frame].translation, dist.forces[i]))
+        fext[joint] += placement.actInv(f_world)
+    static = pin.computeStaticTorque(model, data, config, fext)
+    np.testing.assert_allclose(static[robot_model.v_index], dist.torques, atol=1e-9)
+    np.testing.assert_allclose(static[:6], 0.0, atol=1e-8)
+    # hand check: τ = g(q) − Jᵀ F per leg
+    gravity = pin.computeGeneralizedGravity(model, data, config)
+    pin.computeJointJacobians(model, data, config)
+    for i, frame in enumerate(robot_model.foot_frames):
+        jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+        rows = robot_model.v_index[i]
+        np.testing.assert_allclose(dist.torques[i], gravity[rows] - jac[:, rows].T @ dist.forces[i], atol=1e-9)
+
+
+def test_qp_optimum_is_invariant_to_the_book_torque_sign(robot: Robot, robot_model: RobotModel) -> None:
+    config, _ = _standing(robot, robot_model)
+    zero = np.zeros(robot_model.model.nv)
+    step = InverseDynamics(robot_model).step(config, zero, zero, np.zeros((6, 3, 3)))
+    flipped = type(step)(V=-step.V, U=-step.U, A_base=step.A_base, b_base=step.b_base, com=step.com,
+                         centroidal=step.centroidal, centroidal_rate=step.centroidal_rate)
+    up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
+    feet = FootConstraints(friction_pyramid(0.3, up), up)
+    a = distribute(step, np.ones(6, bool), feet, 6.0)
+    b = distribute(flipped, np.ones(6, bool), feet, 6.0)
+    np.testing.assert_allclose(a.forces, b.forces, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["tripod-flat", "book-3.3.1"])
+def test_every_step_balances_and_respects_or_marks_constraints(runs: dict[str, Result], name: str) -> None:
+    result = runs[name]
+    s, motion = result.series, result.extras["plan"]
+    assert result.summary["base_residual_max"] <= 1e-6
+    forces = result.extras["forces"]
+    contact = motion.contact
+    assert np.all(forces[~contact] == 0.0)  # swing feet carry exactly nothing
+    # ΣF = m (a_com − g) from the model's COM acceleration (pinocchio, independent of the QP)
+    rm_data = InverseDynamics(__import__("hexlab.pipeline", fromlist=["robot_model"]).robot_model(motion.robot))
+    from hexlab.pipeline import pinocchio_states
+    q, v, a = pinocchio_states(rm_data.rm, motion)
+    for k in range(0, len(motion.t), 7):
+        pin.centerOfMass(rm_data.model, rm_data.data, q[k], v[k], a[k])
+        expected = motion.robot.mass * (rm_data.data.acom[0] - np.array([0, 0, -GRAVITY]))
+        np.testing.assert_allclose(forces[k].sum(axis=0), expected, atol=1e-6)
+    feasible = s["feasible"].astype(bool)
+    tau = result.extras["torques"]
+    assert np.all(np.abs(tau[feasible]) <= motion.robot.torque_limit + 1e-6)
+    mu = motion.terrain.mu / np.sqrt(2.0)
+    for k in np.flatnonzero(feasible):
+        for leg in np.flatnonzero(contact[k]):
+            f = forces[k, leg]
+            assert f[2] >= -1e-9 and abs(f[0]) <= mu * f[2] + 1e-6 and abs(f[1]) <= mu * f[2] + 1e-6
+    if not feasible.all():
+        assert result.summary["feasible"] is False and result.summary["warnings"]
+
+
+def test_book_331_weight_torques_and_power(runs: dict[str, Result]) -> None:
+    result = runs["book-3.3.1"]
+    s = result.series
+    sum_fz = sum(s[f"f{i}_z"] for i in range(1, 7))
+    near_change = np.zeros(len(sum_fz), dtype=bool)
+    contact = np.stack([s[f"contact{i}"] for i in range(1, 7)], axis=1)
+    change = np.flatnonzero((np.diff(contact, axis=0) != 0).any(axis=1))
+    for c in change:  # touchdown / lift-off instants and their neighbours
+        near_change[max(c - 1, 0):c + 3] = True
+    # ΣF_z = m(a_com,z + g) exactly (tested above); it departs from the weight only while swing
+    # feet accelerate vertically (the STEP's abrupt phases), which the book's static rows ignore
+    within = np.abs(sum_fz[~near_change] / 65.727 - 1.0) <= 0.01
+    assert within.mean() >= 0.85, within.mean()
+    assert np.median(sum_fz) == pytest.approx(65.73, rel=0.01)
+    assert sum_fz.mean() == pytest.approx(65.727, rel=1e-3)
+    by_joint = result.summary["tau_max_by_joint_Nm"]
+    assert by_joint["femur"] > by_joint["coxa"] and by_joint["femur"] > by_joint["tibia"]
+    tau = result.extras["torques"]
+    plan = result.extras["plan"]
+    support = np.abs(tau[plan.contact]).mean()
+    swing = np.abs(tau[~plan.contact]).mean()
+    assert support > swing
+    assert 0.3 < result.summary["P_av_W"] / 1.27 < 3.0  # reported beside the book's 1.27 W
+
+
+def test_book_332_bank_is_friction_infeasible_until_mu_is_raised() -> None:
+    low = simulate(presets.load("book-3.3.2").with_overrides({"gait.cycles": 1}))
+    assert low.summary["feasible"] is False
+    assert low.summary["mu_required_max"] >= np.tan(np.radians(30.0)) - 1e-6
+    assert any("friction" in w for w in low.summary["warnings"])
+    high = simulate(presets.load("book-3.3.2").with_overrides({"gait.cycles": 1, "terrain.mu": 0.9}))
+    assert high.summary["feasible"] is True
+
+
+def _summary(name: str, overrides: dict[str, object]) -> dict[str, float]:
+    base = {"gait.cycles": 2, "time_step": 0.04}
+    return simulate(presets.load(name).with_overrides({**base, **overrides})).summary
+
+
+def test_chapter4_trends_hold_on_small_sweeps() -> None:
+    slow, fast = _summary("tripod-flat", {"motion.speed": 0.06}), _summary("tripod-flat", {"motion.speed": 0.14})
+    assert fast["P_av_W"] > slow["P_av_W"]
+    assert fast["nesm_min_m"] <= slow["nesm_min_m"] + 1e-9
+    tripod, wave = _summary("tripod-flat", {"gait.duty_factor": 0.5}), _summary("tripod-flat", {"gait.duty_factor": 0.75})
+    assert wave["nesm_min_m"] > tripod["nesm_min_m"]
+    low, high = _summary("tripod-flat", {"stance.body_height": 0.09}), _summary("tripod-flat", {"stance.body_height": 0.13})
+    assert high["nesm_min_m"] < low["nesm_min_m"]

@@ -118,21 +118,17 @@ def test_book_331_weight_torques_and_power(runs: dict[str, Result]) -> None:
     result = runs["book-3.3.1"]
     s = result.series
     sum_fz = sum(s[f"f{i}_z"] for i in range(1, 7))
-    near_change = np.zeros(len(sum_fz), dtype=bool)
-    contact = np.stack([s[f"contact{i}"] for i in range(1, 7)], axis=1)
-    change = np.flatnonzero((np.diff(contact, axis=0) != 0).any(axis=1))
-    for c in change:  # touchdown / lift-off instants and their neighbours
-        near_change[max(c - 1, 0):c + 3] = True
-    # ΣF_z = m(a_com,z + g) exactly (tested above); it departs from the weight only while swing
-    # feet accelerate vertically (the STEP's abrupt phases), which the book's static rows ignore
-    within = np.abs(sum_fz[~near_change] / 65.727 - 1.0) <= 0.01
-    assert within.mean() >= 0.85, within.mean()
-    assert np.median(sum_fz) == pytest.approx(65.73, rel=0.01)
+    # ΣF_z = m(a_com,z + g) exactly (tested above). It departs from the weight only while a foot
+    # accelerates vertically at the start or end of its swing (the STEP lift and landing, the
+    # analogue of the book's touchdown spikes); outside those transients it is the weight ± 1 %.
+    plan = result.extras["plan"]
+    quiet = np.abs(plan.feet_acceleration[..., 2]).max(axis=1) < 1e-9
+    assert quiet.mean() > 0.5
+    np.testing.assert_allclose(sum_fz[quiet], 65.73, rtol=0.01)
     assert sum_fz.mean() == pytest.approx(65.727, rel=1e-3)
     by_joint = result.summary["tau_max_by_joint_Nm"]
     assert by_joint["femur"] > by_joint["coxa"] and by_joint["femur"] > by_joint["tibia"]
     tau = result.extras["torques"]
-    plan = result.extras["plan"]
     support = np.abs(tau[plan.contact]).mean()
     swing = np.abs(tau[~plan.contact]).mean()
     assert support > swing

@@ -22,13 +22,15 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
-import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from hexlab.frames import bryant
+
+if TYPE_CHECKING:
+    import trimesh
 
 FloatArray = NDArray[np.float64]
 
@@ -194,6 +196,8 @@ class Terrain(ABC):
         exact vertical riser.
         """
         verts, faces = _grid_solid(xs, ys, zs, thickness)
+        import trimesh  # imported on first use: it costs 1.6 s, and only display needs it
+
         return trimesh.Trimesh(self.to_world(verts), faces, process=False)
 
 

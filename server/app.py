@@ -1,0 +1,89 @@
+"""``hexlab serve``: the REST API (uvicorn) and the live lab (viser) in one process.
+
+The lab is started through :func:`server.lab.start_lab` when that module imports; the REST app
+then runs in uvicorn on the main thread until SIGINT or SIGTERM, after which the job runner is
+stopped (unfinished jobs are marked ``interrupted``) and the lab is stopped. Exit status 0.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sqlite3
+import sys
+from pathlib import Path
+from typing import Any
+
+from server.settings import Settings
+
+log = logging.getLogger("hexlab.server")
+
+__all__ = ["create_app", "serve"]
+
+
+def create_app(settings: Settings | None = None) -> Any:
+    """The REST app (see :func:`server.api.create_app`)."""
+    from server.api import create_app as _create
+
+    return _create(settings)
+
+
+def _client_host(host: str) -> str:
+    """A host name clients on this machine can use for a bind address."""
+    if host in ("0.0.0.0", "", "::"):
+        return "127.0.0.1"
+    return f"[{host}]" if ":" in host and not host.startswith("[") else host
+
+
+def _start_lab(host: str, lab_port: int, api_url: str) -> tuple[Any, str]:
+    """Start the live lab if :mod:`server.lab` is available; ``(handle or None, what to print)``."""
+    try:
+        from server.lab import start_lab
+    except ImportError as err:
+        return None, f"not available ({err})"
+    try:
+        handle = start_lab(host, lab_port, api_url=api_url)
+    except Exception as err:  # the REST API is still useful without the lab
+        log.exception("the live lab failed to start")
+        return None, f"failed to start ({type(err).__name__}: {err})"
+    return handle, str(getattr(handle, "url", f"http://{host}:{lab_port}"))
+
+
+def serve(host: str = "127.0.0.1", port: int = 8000, lab_port: int = 8080, data_dir: Path | str = "data",
+          **settings: Any) -> None:
+    """Run REST on ``host:port`` and the live lab on ``host:lab_port`` until SIGINT/SIGTERM."""
+    import uvicorn
+
+    from server.api import PREFIX, create_app as _create
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s: %(name)s: %(message)s")
+    data_dir = Path(data_dir)
+    lab, lab_text = _start_lab(host, lab_port, f"http://{_client_host(host)}:{port}{PREFIX}")
+    try:
+        try:
+            app = _create(Settings(data_dir=data_dir, lab_url=lab_text if lab is not None else None, **settings))
+        except (OSError, sqlite3.Error) as err:
+            from hexlab.cli import CliError
+
+            raise CliError(f"--data-dir {data_dir}: cannot open the job store ({err})") from None
+        server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="info", lifespan="on"))
+        print(f"REST API: http://{host}:{port}{PREFIX}", flush=True)
+        print(f"Live lab: {lab_text}", flush=True)
+        print(f"Data dir: {data_dir.resolve()}", flush=True)
+        # uvicorn handles SIGINT/SIGTERM itself and re-raises the signal after a graceful stop;
+        # with these handlers that re-raise is a no-op and we fall through to stopping the lab.
+        previous = {sig: signal.signal(sig, lambda *_: None) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            server.run()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    except KeyboardInterrupt:  # Ctrl-C before uvicorn took over the signals
+        pass
+    finally:
+        if lab is not None:
+            try:
+                lab.stop()
+            except Exception:
+                log.exception("stopping the live lab failed")
+    sys.stdout.flush()

@@ -1,0 +1,235 @@
+"""Batch jobs (server/jobs.py): sweeps, the results table, the durable store, crash recovery."""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import httpx
+import pyarrow.parquet as pq
+import pytest
+from fastapi.testclient import TestClient
+
+from hexlab import presets
+from hexlab.scenario import Scenario
+from server.api import create_app
+from server.jobs import JobStore, write_atomic
+from server.settings import Settings
+
+API = "/api/v1"
+ROOT = Path(__file__).resolve().parents[1]
+BASE = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
+SPEEDS = [0.05, 0.1, 0.15]
+DUTY = [0.5, 0.75, 0.8]
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    app = create_app(Settings(data_dir=tmp_path_factory.mktemp("jobs-data"), workers=2))
+    with TestClient(app) as c:
+        yield c
+
+
+def wait(c: TestClient | httpx.Client, job_id: str, timeout: float = 60.0,
+         until: Any = lambda s: s["state"] not in ("queued", "running")) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = c.get(f"{API}/jobs/{job_id}").json()
+        if until(status):
+            return status
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id}: condition not met in {timeout} s: {status}")
+
+
+def test_sweep_3x3_runs_to_completion(client: TestClient) -> None:
+    r = client.post(f"{API}/jobs", json={"base": BASE, "grid": {"motion.speed": SPEEDS, "gait.duty_factor": DUTY}})
+    assert r.status_code == 202, r.text
+    job = r.json()
+    assert job["total"] == 9 and job["state"] == "queued"
+    status = wait(client, job["id"])
+    assert status["state"] == "done", status
+    assert status["progress"] == {"done": 9, "failed": 0, "total": 9}
+    assert status["swept"] == ["motion.speed", "gait.duty_factor"]
+    points = [item["point"] for item in status["items"]]
+    assert points == [{"motion.speed": v, "gait.duty_factor": d} for v, d in itertools.product(SPEEDS, DUTY)]
+    assert all(item["summary"]["feasible"] in (True, False) and "P_av_W" in item["summary"] for item in status["items"])
+    assert job["id"] in [j["id"] for j in client.get(f"{API}/jobs").json()["jobs"]]
+
+    # results table: one row per item, swept values as columns, scalar summary keys, sum_fz_N flattened
+    table = client.get(f"{API}/jobs/{job['id']}/results").json()
+    assert len(table["rows"]) == 9
+    for col in ("motion.speed", "gait.duty_factor", "P_av_W", "E_s", "feasible", "sum_fz_N_min", "sum_fz_N_mean",
+                "sum_fz_N_max", "duration_s"):
+        assert col in table["columns"], col
+    assert "sum_fz_N" not in table["columns"]
+
+    text = client.get(f"{API}/jobs/{job['id']}/results", params={"format": "csv"})
+    assert text.headers["content-type"].startswith("text/csv")
+    rows = list(csv.DictReader(io.StringIO(text.text)))
+    assert len(rows) == 9
+    assert [(float(r["motion.speed"]), float(r["gait.duty_factor"])) for r in rows] == list(itertools.product(SPEEDS, DUTY))
+    assert all(float(r["sum_fz_N_min"]) <= float(r["sum_fz_N_mean"]) <= float(r["sum_fz_N_max"]) for r in rows)
+
+    parquet = client.get(f"{API}/jobs/{job['id']}/results", params={"format": "parquet"})
+    assert parquet.headers["content-type"] == "application/vnd.apache.parquet"
+    frame = pq.read_table(io.BytesIO(parquet.content)).to_pydict()
+    assert frame["motion.speed"] == [v for v, _ in itertools.product(SPEEDS, DUTY)]
+    assert frame["gait.duty_factor"] == [d for _, d in itertools.product(SPEEDS, DUTY)]
+    assert frame["item"] == list(range(9))
+
+    # one item's series, in the three formats
+    expected = presets.load("tripod-flat").with_overrides({**BASE["overrides"], "motion.speed": 0.1,
+                                                           "gait.duty_factor": 0.75})
+    item = client.get(f"{API}/jobs/{job['id']}/items/4").json()
+    assert len(item["series"]["t"]) == expected.steps
+    assert item["summary"] == status["items"][4]["summary"]
+    assert Scenario.model_validate(item["scenario"]) == expected
+    item_csv = client.get(f"{API}/jobs/{job['id']}/items/4", params={"format": "csv"}).text.strip().splitlines()
+    assert item_csv[0].startswith("t,") and len(item_csv) == expected.steps + 1
+    item_pq = pq.read_table(io.BytesIO(client.get(f"{API}/jobs/{job['id']}/items/4", params={"format": "parquet"}).content))
+    assert item_pq.num_rows == expected.steps and "tau1_femur" in item_pq.column_names
+    assert client.get(f"{API}/jobs/{job['id']}/items/9").status_code == 404
+
+
+def test_failed_item_is_reported_and_the_rest_runs(client: TestClient) -> None:
+    unreachable = {"stance": {"spread": 0.29, "body_height": 0.2}, "gait": {"stroke": 0.2, "cycles": 1}, "time_step": 0.05}
+    r = client.post(f"{API}/jobs", json={"scenarios": [{"gait": {"cycles": 1}, "time_step": 0.05}, unreachable]})
+    assert r.status_code == 202
+    status = wait(client, r.json()["id"])
+    assert status["state"] == "done" and status["progress"] == {"done": 1, "failed": 1, "total": 2}
+    assert "leg 1" in status["items"][1]["error"] and "t = " in status["items"][1]["error"]
+    assert not status["kinematics_only"] and "P_av_W" in status["items"][0]["summary"]
+    table = client.get(f"{API}/jobs/{r.json()['id']}/results").json()
+    assert table["rows"][1]["state"] == "failed" and "leg 1" in table["rows"][1]["error"]
+    missing = client.get(f"{API}/jobs/{r.json()['id']}/items/1")
+    assert missing.status_code == 409 and "leg 1" in missing.json()["detail"]
+
+
+def test_new_store_marks_unfinished_jobs_interrupted_and_keeps_results(tmp_path: Path) -> None:
+    store = JobStore(tmp_path)
+    scenario = Scenario()
+    finished = store.create([scenario], [{}], [], False, max_active=8)
+    assert store.start_item(finished, 0)
+    write_atomic(store.item_path(finished, 0), b"series")
+    store.finish_item(finished, 0, {"feasible": True}, None)
+    unfinished = store.create([scenario] * 3, [{"gait.cycles": c} for c in (1, 2, 3)], ["gait.cycles"], False, 8)
+    store.start_item(unfinished, 0)
+    write_atomic(store.item_path(unfinished, 0), b"series 0")
+    store.finish_item(unfinished, 0, {"feasible": True}, None)
+    store.start_item(unfinished, 1)  # the process dies here
+    queued = store.create([scenario], [{}], [], False, 8)
+
+    again = JobStore(tmp_path)
+    assert sorted(again.recovered) == sorted([unfinished, queued])
+    assert again.job(finished)["state"] == "done"
+    job = again.job(unfinished)
+    assert job["state"] == "interrupted" and job["progress"]["done"] == 1
+    assert "1 of 3 items finished" in job["note"]
+    assert [i["state"] for i in job["items"]] == ["done", "interrupted", "interrupted"]
+    assert again.item_path(unfinished, 0).read_bytes() == b"series 0"
+    assert again.job(queued)["state"] == "interrupted" and again.active_count() == 0
+    columns, rows = again.result_rows(unfinished)
+    assert columns[:3] == ["item", "state", "gait.cycles"] and [r["gait.cycles"] for r in rows] == [1, 2, 3]
+
+
+def test_shutdown_interrupts_a_running_job(tmp_path: Path) -> None:
+    slow = {"base": {"preset": "tripod-flat", "overrides": {"gait.cycles": 2, "time_step": 0.002}},
+            "grid": {"motion.speed": [0.08, 0.1, 0.12, 0.14]}}
+    app = create_app(Settings(data_dir=tmp_path, workers=1, shutdown_grace_s=0.0))
+    with TestClient(app) as c:
+        job_id = c.post(f"{API}/jobs", json=slow).json()["id"]
+        wait(c, job_id, until=lambda s: s["state"] == "running")
+    status = JobStore(tmp_path).job(job_id)
+    assert status["state"] == "interrupted"
+    assert status["progress"]["done"] < 4
+    assert all(i["state"] in ("done", "interrupted") for i in status["items"])
+
+
+# ---- a real server killed with SIGKILL ---------------------------------------------------------------
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start_server(data_dir: Path) -> tuple[subprocess.Popen[str], httpx.Client]:
+    """``hexlab serve`` in its own process group (session); the process and a client on its API."""
+    port, lab_port = free_port(), free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hexlab.cli", "serve", "--port", str(port), "--lab-port", str(lab_port),
+         "--data-dir", str(data_dir)],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise AssertionError(f"server exited with {proc.returncode}")
+        try:
+            if client.get(f"{API}/health", timeout=1).status_code == 200:
+                return proc, client
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    raise AssertionError("server did not answer /health within 60 s")
+
+
+@pytest.mark.slow
+def test_sigkill_then_restart_keeps_finished_work(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    proc, c = start_server(data)
+    try:
+        quick = c.post(f"{API}/jobs", json={"base": BASE, "grid": {"motion.speed": [0.05, 0.1]}}).json()
+        assert wait(c, quick["id"])["state"] == "done"
+        quick_results = c.get(f"{API}/jobs/{quick['id']}/results", params={"format": "csv"}).text
+        quick_item = c.get(f"{API}/jobs/{quick['id']}/items/1", params={"format": "parquet"}).content
+
+        slow = c.post(f"{API}/jobs", json={
+            "base": {"preset": "tripod-flat", "overrides": {"gait.cycles": 2, "time_step": 0.003}},
+            "grid": {"motion.speed": [0.08, 0.09, 0.1, 0.11, 0.12, 0.13]}}).json()  # ~0.8 s each
+        seen = wait(c, slow["id"], until=lambda s: s["progress"]["done"] >= 1)
+        os.killpg(proc.pid, signal.SIGKILL)  # the server, its forkserver and the workers
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        c.close()
+    assert seen["state"] == "running"
+
+    proc, c = start_server(data)
+    try:
+        again = c.get(f"{API}/jobs/{quick['id']}").json()
+        assert again["state"] == "done" and again["progress"]["done"] == 2
+        assert c.get(f"{API}/jobs/{quick['id']}/results", params={"format": "csv"}).text == quick_results
+        assert c.get(f"{API}/jobs/{quick['id']}/items/1", params={"format": "parquet"}).content == quick_item
+
+        status = c.get(f"{API}/jobs/{slow['id']}").json()
+        assert status["state"] == "interrupted", status
+        done = [i["k"] for i in status["items"] if i["state"] == "done"]
+        assert seen["progress"]["done"] <= status["progress"]["done"] == len(done) < 6
+        assert f"{len(done)} of 6 items finished" in status["note"]
+        for k in done:
+            series = pq.read_table(io.BytesIO(c.get(f"{API}/jobs/{slow['id']}/items/{k}",
+                                                    params={"format": "parquet"}).content))
+            assert series.num_rows == status["items"][k]["summary"]["steps"]
+        pending = next(i["k"] for i in status["items"] if i["state"] != "done")
+        r = c.get(f"{API}/jobs/{slow['id']}/items/{pending}")
+        assert r.status_code == 409 and "interrupted" in r.json()["detail"]
+        rows = c.get(f"{API}/jobs/{slow['id']}/results").json()["rows"]
+        assert [row["state"] == "done" for row in rows] == [i["state"] == "done" for i in status["items"]]
+        assert c.get(f"{API}/health").json()["jobs"]["active"] == 0  # the queue is free again
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        c.close()

@@ -1,0 +1,148 @@
+"""The live lab in headless Chromium (Debian's, driven by Playwright): scene, controls, tabs.
+
+Run with ``pytest -m browser``; skipped only when ``/usr/bin/chromium`` is missing (``make test``
+installs it). Screenshots go to ``test-output/``.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+OUTPUT = Path(__file__).resolve().parent.parent / "test-output"
+ARGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+        "--disable-background-networking", "--disable-component-update", "--no-first-run"]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium at /usr/bin/chromium "
+                       "(`make test` installs it: apt-get install chromium)"),
+]
+
+
+@pytest.fixture(scope="module")
+def lab():
+    from server.lab import start_lab
+
+    handle = start_lab(host="127.0.0.1", port=0)
+    yield handle
+    handle.stop()
+
+
+@pytest.fixture(scope="module")
+def playwright() -> Iterator[object]:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        yield p
+
+
+def _context(playwright, tmp: str):
+    return playwright.chromium.launch_persistent_context(  # type: ignore[attr-defined]
+        tmp, executable_path=str(CHROMIUM), args=ARGS, headless=True, viewport={"width": 1100, "height": 700})
+
+
+@pytest.fixture(scope="module")
+def browser(playwright) -> Iterator[object]:
+    with tempfile.TemporaryDirectory(prefix="hexlab-chromium-") as tmp:
+        ctx = _context(playwright, tmp)
+        yield ctx
+        ctx.close()
+
+
+def _open(ctx, lab, count: int, pause: bool = True):
+    """A new tab on the lab; paused (server side), since software WebGL renders slowly."""
+    known = {s.client.client_id for s in lab.lab.session_list()}
+    page = ctx.new_page()
+    page.goto(lab.url)
+    lab.lab.wait_for_sessions(count, timeout=30)
+    session = next(s for s in lab.lab.session_list() if s.client.client_id not in known)
+    if pause:
+        session.set_playing(False)
+    page.get_by_text("min NESM").first.wait_for(timeout=20_000)
+    return page, session
+
+
+def _number_input(page, label: str):
+    return page.locator(f"xpath=//label[normalize-space()='{label}']/ancestor::div"
+                        "[contains(@class,'mantine-Flex-root')][1]//input[contains(@class,'NumberInput-input')]")
+
+
+def _set_number(page, label: str, value: float) -> None:
+    box = _number_input(page, label)
+    box.click()
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def _summary(page) -> str:
+    return page.locator("xpath=//td[normalize-space()='P_av']/ancestor::div[1]").first.inner_text()
+
+
+def _canvas_variance(page) -> float:
+    from io import BytesIO
+
+    from PIL import Image
+
+    canvas = page.locator("canvas").first
+    box = canvas.bounding_box()
+    assert box is not None and box["width"] > 100 and box["height"] > 100
+    png = page.screenshot(clip=box)
+    pixels = np.asarray(Image.open(BytesIO(png)).convert("L"), dtype=float)
+    return float(pixels.std())
+
+
+def test_lab_in_the_browser(lab, browser) -> None:
+    OUTPUT.mkdir(exist_ok=True)
+    page, session = _open(browser, lab, 1)
+
+    # the 3D canvas shows something (terrain, grid and robot), not a blank page
+    page.wait_for_timeout(2000)  # the viewer fades the scene in
+    assert _canvas_variance(page) > 8.0
+
+    # moving the duty-factor slider (a click on its track at 3/4) changes the summary panel
+    before = _summary(page)
+    track = page.locator("xpath=//label[normalize-space()='Duty factor']/ancestor::div"
+                         "[contains(@class,'mantine-Flex-root')][1]//*[contains(concat(' ', @class, ' '), ' mantine-Slider-track ')]")
+    box = track.bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + box["width"] * (0.75 - 0.5) / (0.9 - 0.5), box["y"] + box["height"] / 2)
+    page.get_by_text(re.compile(r"DF 0\.75")).first.wait_for(timeout=20_000)
+    page.wait_for_function(
+        "() => !document.body.innerText.includes('updating: computing')", timeout=20_000)
+    after = _summary(page)
+    assert after != before
+    assert session.controller.current.scenario.gait.duty_factor == pytest.approx(0.75)
+
+    # a stroke the legs cannot follow: a notification names the leg, the last run stays
+    good = session.controller.current
+    _set_number(page, "Stroke (m)", 0.2)
+    note = page.get_by_text(re.compile(r"Leg \d \([a-z-]+\) cannot reach")).first
+    note.wait_for(timeout=20_000)
+    assert re.search(r"Leg \d", note.inner_text())
+    assert session.controller.current is good
+    page.screenshot(path=str(OUTPUT / "lab-browser.png"))
+    page.close()
+
+
+def test_two_contexts_hold_different_scenarios(lab, browser, playwright) -> None:
+    with tempfile.TemporaryDirectory(prefix="hexlab-chromium-") as tmp:
+        other_ctx = _context(playwright, tmp)
+        try:
+            first, _ = _open(browser, lab, 1)
+            second, _ = _open(other_ctx, lab, 2)
+            _set_number(first, "Speed (m/s)", 0.15)
+            first.get_by_text(re.compile(r"straight at 0\.15 m/s")).first.wait_for(timeout=20_000)
+            second.wait_for_timeout(800)
+            text = second.locator("body").inner_text()
+            assert "straight at 0.1 m/s" in text and "at 0.15 m/s" not in text
+            speeds = sorted(s.controller.current.scenario.motion.speed for s in lab.lab.session_list())
+            assert speeds[0] == pytest.approx(0.1) and speeds[-1] == pytest.approx(0.15)
+            second.screenshot(path=str(OUTPUT / "lab-second-context.png"))
+        finally:
+            other_ctx.close()

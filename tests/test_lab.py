@@ -1,0 +1,248 @@
+"""The live lab without a browser: start/stop, HTTP, the run controller, per-frame arrays, readouts."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from hexlab import presets
+from hexlab.frames import quaternion_to_matrix
+from server.lab import start_lab
+from server.lab_run import (
+    LabError,
+    LatestWorker,
+    RunController,
+    RunView,
+    build_view,
+    joint_table,
+    plot_specs,
+    summary_markdown,
+)
+from server.lab_schema import CONTROLS, control_values, field_spec
+
+from hexlab.planner import plan
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def _wait(predicate, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+# ---- server lifecycle ----------------------------------------------------------------------------
+def test_lab_starts_serves_and_stops_cleanly() -> None:
+    before = {t.ident for t in threading.enumerate()}
+    handle = start_lab(host="127.0.0.1", port=0)
+    port = int(handle.url.rsplit(":", 1)[1])
+    try:
+        assert handle.url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(handle.url, timeout=10) as response:
+            assert response.status == 200
+            assert b"<html" in response.read(2000).lower()
+        assert not _port_free(port)
+    finally:
+        handle.stop()
+    assert _wait(lambda: _port_free(port)), "the lab's port is still taken after stop()"
+    assert _wait(lambda: {t.ident for t in threading.enumerate() if t.is_alive()} <= before), \
+        f"threads left running: {[t.name for t in threading.enumerate() if t.ident not in before]}"
+    handle.stop()  # idempotent
+
+
+# ---- the run controller (core session logic) -----------------------------------------------------
+class _Recorder:
+    def __init__(self) -> None:
+        self.previews: list[RunView] = []
+        self.results: list[RunView] = []
+        self.errors: list[LabError] = []
+
+    def controller(self, **options) -> RunController:
+        return RunController(presets.load(presets.DEFAULT), on_preview=self.previews.append,
+                             on_result=self.results.append, on_error=self.errors.append, **options)
+
+
+@pytest.fixture()
+def recorder():
+    rec = _Recorder()
+    yield rec
+
+
+def test_controller_change_produces_a_new_run(recorder: _Recorder) -> None:
+    ctl = recorder.controller()
+    try:
+        gen = ctl.request()
+        assert gen is not None and ctl.wait(gen)
+        first = ctl.current
+        assert first is not None and first.complete
+        assert first.scenario.gait.duty_factor == 0.5
+
+        gen = ctl.set_value("gait.duty_factor", 0.75)
+        assert gen is not None and ctl.wait(gen)
+        new = ctl.current
+        assert new is not None and new.complete and new is not first
+        assert new.scenario.gait.duty_factor == 0.75
+        assert new.n != first.n  # a slower cycle: another number of steps
+        assert summary_markdown(new) != summary_markdown(first)
+        assert "DF 0.75" in summary_markdown(new)
+        # the motion preview came before the full result of the same request
+        assert any(v.scenario.gait.duty_factor == 0.75 and not v.complete for v in recorder.previews)
+        assert not recorder.errors
+    finally:
+        ctl.close()
+
+
+def test_unreachable_request_names_the_leg_and_keeps_the_last_good_run(recorder: _Recorder) -> None:
+    ctl = recorder.controller()
+    try:
+        assert ctl.wait(ctl.request())
+        good = ctl.current
+        gen = ctl.set_value("gait.stroke", 0.2)
+        assert gen is not None and ctl.wait(gen)
+        assert recorder.errors, "no error reported"
+        err = recorder.errors[-1]
+        assert err.kind == "unreachable" and err.leg is not None
+        assert f"Leg {err.leg}" in err.title and "t = " in err.title
+        assert "Traceback" not in err.body
+        assert ctl.current is good
+        # back to a good value: runs again
+        gen = ctl.set_value("gait.stroke", 0.06)
+        assert ctl.wait(gen) and ctl.current is not good and ctl.current.scenario.gait.stroke == 0.06
+    finally:
+        ctl.close()
+
+
+def test_invalid_values_are_explained_not_raised(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        assert ctl.wait(ctl.request())
+        ctl.values["motion.speed"] = 0.4
+        ctl.values["gait.stroke"] = 0.005
+        assert ctl.request() is None  # the ramps no longer fit: a validation error
+        err = recorder.errors[-1]
+        assert err.kind == "invalid" and "ramp_time" in err.body
+        assert ctl.current is not None and ctl.current.scenario.motion.speed == 0.1
+    finally:
+        ctl.close()
+
+
+def test_stale_requests_are_dropped(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        speeds = [0.05 + 0.005 * i for i in range(12)]
+        last = None
+        for v in speeds:
+            last = ctl.set_value("motion.speed", v)
+            time.sleep(0.005)
+        assert last is not None and ctl.wait(last)
+        assert _wait(lambda: ctl.idle)
+        assert ctl.current.scenario.motion.speed == pytest.approx(speeds[-1])
+        delivered = recorder.previews + recorder.results
+        assert len(delivered) < 2 * len(speeds)  # most requests were coalesced or dropped
+        assert recorder.results[-1].scenario.motion.speed == pytest.approx(speeds[-1])
+    finally:
+        ctl.close()
+
+
+def test_preset_load_sets_every_control(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        gen = ctl.load(presets.load("book-3.3.2"))
+        assert ctl.wait(gen)
+        assert ctl.values == control_values(presets.load("book-3.3.2"))
+        assert ctl.current.scenario.motion.kind == "crab"
+    finally:
+        ctl.close()
+
+
+def test_latest_worker_debounces_on_the_leading_edge() -> None:
+    seen: list[tuple[int, float]] = []
+    worker = LatestWorker(lambda item: seen.append((item, time.monotonic())), interval=0.1)
+    try:
+        t0 = time.monotonic()
+        worker.submit(1)
+        assert _wait(lambda: len(seen) == 1, 2.0)
+        assert seen[0][1] - t0 < 0.05  # the first change starts at once
+        for i in range(2, 8):
+            worker.submit(i)
+        assert _wait(lambda: worker.idle, 2.0)
+        assert [s[0] for s in seen] == [1, 7]  # the burst became one more run, with the newest value
+        assert seen[1][1] - seen[0][1] >= 0.095
+    finally:
+        worker.close()
+
+
+# ---- per-frame arrays and readouts ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def view() -> RunView:
+    scenario = presets.load(presets.DEFAULT)
+    return build_view(scenario, plan(scenario))
+
+
+def test_posed_links_put_the_footpads_on_the_planned_feet(view: RunView) -> None:
+    rot = quaternion_to_matrix(view.base_wxyz)  # (n, 3, 3)
+    pads = view.link_pos.reshape(view.n, 6, 4, 3)[:, :, 3]  # footpad frames in L0
+    world = view.base_pos[:, None, :] + np.einsum("nij,nlj->nli", rot, pads)
+    np.testing.assert_allclose(world, view.feet, atol=1e-9)
+    norms = np.linalg.norm(view.link_wxyz, axis=-1)
+    np.testing.assert_allclose(norms, 1.0, atol=1e-12)
+
+
+def test_support_polygon_and_ground_projection(view: RunView) -> None:
+    k = view.n // 2
+    hull = view.support(k)
+    assert set(hull.tolist()) <= set(np.flatnonzero(view.contact[k]).tolist())
+    assert len(hull) >= 3
+    assert abs(view.ground_z(k, view.com[k, :2])) < 1e-6  # flat ground at z = 0
+
+
+def test_readouts_of_a_full_run() -> None:
+    ctl = RunController(presets.load(presets.DEFAULT))
+    try:
+        assert ctl.wait(ctl.request())
+        full = ctl.current
+    finally:
+        ctl.close()
+    text = summary_markdown(full)
+    for word in ("P_av", "E_s", "min NESM", "min DGSM", "max torque", "feasible"):
+        assert word in text
+    table = joint_table(full, 10)
+    assert table.count("\n| ") >= 6 and "θ1" in table
+    specs = plot_specs(full, leg=2)
+    assert "stability" in specs
+    if full.dynamics:
+        assert {"forces", "torques", "power"} <= set(specs)
+        assert specs["torques"].labels == ("coxa", "femur", "tibia")
+    spec = specs["stability"]
+    data = spec.data(1.0)
+    assert len(data) == len(spec.ys) + 2 and len(data[0]) == len(spec.x) + 2
+    cursor = data[-1]
+    assert np.count_nonzero(np.isfinite(cursor)) == 2
+    i = int(np.flatnonzero(np.isfinite(cursor))[0])
+    assert data[0][i] == data[0][i + 1] == pytest.approx(1.0)
+    assert np.all(np.diff(data[0]) >= 0)
+
+
+def test_control_ranges_come_from_the_schema() -> None:
+    for control in CONTROLS:
+        spec = field_spec(control.path)
+        if control.kind in ("slider", "int"):
+            assert spec.lo is not None and spec.hi is not None and spec.lo < spec.hi, control.path
+        if control.kind == "dropdown":
+            assert spec.choices, control.path
+    assert field_spec("gait.duty_factor").lo == 0.5 and field_spec("gait.duty_factor").hi == 0.9

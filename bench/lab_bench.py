@@ -1,19 +1,23 @@
 """Benchmark of the live lab: control change → new motion on screen, and playback frame cost.
 
-    python -m bench.lab_bench [--changes 12] [--seconds 4] [--clients 1,3]
+    python -m bench.lab_bench [--changes 12] [--seconds 4] [--clients 1,3] [--no-browser]
 
-Starts the lab on a free port and opens real tabs in headless Chromium (Debian's
-``/usr/bin/chromium`` through Playwright, software WebGL), then measures on the server side:
+Starts the lab on a free port and measures, in two settings:
 
-* **change → motion**: from a programmatic control change on a tab (the same path a GUI event
-  takes: ``LabSession.set_value``) to the swap of the new motion into that tab's scene with its
-  messages flushed to the browser; and to the full run (dynamics, summary, plots);
-* **frame update**: the time to pose one tab for one playback frame (robot links, forces, support
-  polygon, margins, throttled readouts) and one whole tick for all tabs, with 1 and 3 tabs playing;
-  the achieved tick rate; and the scene-update messages each browser actually received per second.
+1. **websocket tabs** (:class:`server.lab_probe.LabProbe`, viser's protocol without rendering):
+   *slider → new motion* is the time from sending a control change the way the browser does to
+   receiving the new run's scene update (the rebuilt foot trajectories, sent in the same window
+   as the new pose); *slider → full run* to receiving the summary of the full result (dynamics);
+   then playback with 1 and 3 tabs.
+2. **Chromium tabs** (Debian's ``/usr/bin/chromium`` through Playwright, software WebGL, which
+   competes with the server for the CPU): a control change on a tab (``LabSession.set_value``,
+   the path a GUI event takes) to the swap of the new motion into its scene, messages flushed;
+   then playback with 1 and 3 real tabs.
 
-Prints a table of medians (and 90th percentiles). Without Chromium only the change timings of the
-run controller are measured.
+For playback: *frame update per tab* is the server time to pose one tab for one frame (robot
+links, forces, support polygon, margins and the throttled readouts), *tick* the time for all
+tabs, *rate* the achieved frames per second and *windows received* the update messages a tab
+actually got per second. Prints medians and 90th percentiles.
 """
 
 from __future__ import annotations
@@ -64,6 +68,80 @@ def _changes(session, count: int) -> tuple[list[float], list[float]]:
     return motion, full
 
 
+def _probe_changes(url: str, count: int) -> tuple[list[float], list[float]]:
+    """Over the websocket: control change sent → new motion received, → full summary received."""
+    from server.lab_probe import LabProbe
+
+    probe = LabProbe(url)
+    motion, full = [], []
+    try:
+        probe.wait_for(lambda m: "P_av" in str(m.get("updates", m.get("props", ""))), timeout=30)
+        uuids = {"motion.speed": probe.gui_uuid("Speed (m/s)"), "gait.stroke": probe.gui_uuid("Stroke (m)")}
+        time.sleep(0.5)
+        for i in range(count):
+            path, value = ("motion.speed", 0.071 + 0.003 * i) if i % 2 == 0 else ("gait.stroke", 0.061 + 0.002 * i)
+            mark = len(probe.windows)
+            t0 = time.perf_counter()
+            probe.set_gui(uuids[path], round(value, 6))
+            got = probe.wait_for(lambda m: m.get("type") == "LineSegmentsMessage"
+                                 and m.get("name") == "/overlay/trajectories", timeout=30, since=mark)
+            if got:
+                motion.append(got[0] - t0)
+            done = probe.wait_for(lambda m: "P_av" in str(m.get("updates", ""))
+                                  and "updating" not in str(m.get("updates", "")), timeout=30, since=mark)
+            if done:
+                full.append(done[0] - t0)
+            time.sleep(0.25)
+    finally:
+        probe.close()
+    return motion, full
+
+
+def _probe_playback(lab, url: str, counts: list[int], seconds: float) -> list[tuple[str, str, str, str]]:
+    from server.lab_probe import LabProbe
+
+    rows = []
+    probes: list[LabProbe] = []
+    try:
+        for count in counts:
+            while len(probes) < count:
+                probes.append(LabProbe(url))
+            sessions = lab.wait_for_sessions(count, timeout=60)
+            time.sleep(1.0)
+            rows += _playback(lab, sessions, seconds, lambda: [len(p.windows) for p in probes], f"{count} ws tab(s)")
+    finally:
+        for p in probes:
+            p.close()
+    return rows
+
+
+def _playback(lab, sessions, seconds: float, counter, label: str, pump=None) -> list[tuple[str, str, str, str]]:
+    for s in sessions:
+        s.set_playing(True)
+    time.sleep(0.3)
+    for s in sessions:
+        s.frame_times.clear()
+    lab.tick_times.clear()
+    before = counter()
+    t0 = time.perf_counter()
+    if pump is None:
+        time.sleep(seconds)
+    else:
+        pump(seconds)
+    elapsed = time.perf_counter() - t0
+    after = counter()
+    ticks = list(lab.tick_times)
+    per_tab = [x for s in sessions for x in s.frame_times]
+    got = [(a - b) / elapsed for a, b in zip(after, before)]
+    return [
+        _row(f"frame update per tab, {label}", per_tab),
+        _row(f"playback tick (all tabs), {label}", ticks),
+        (f"achieved playback rate, {label}", f"{len(ticks) / elapsed:.1f}", "", "frames/s"),
+        (f"update windows received per tab, {label}", f"{statistics.median(got):.1f}",
+         f"{min(got):.1f} min", "per s"),
+    ]
+
+
 def _controller_only(count: int) -> list[tuple[str, str, str, str]]:
     from hexlab import presets
     from server.lab_run import RunController
@@ -94,19 +172,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--changes", type=int, default=12, help="control changes to time")
     parser.add_argument("--seconds", type=float, default=4.0, help="playback seconds per client count")
     parser.add_argument("--clients", default="1,3", help="tab counts for the playback measurement")
+    parser.add_argument("--no-browser", action="store_true", help="skip the Chromium part")
     args = parser.parse_args(argv)
     counts = [int(c) for c in args.clients.split(",") if c.strip()]
 
+    from server.lab import start_lab
+
     rows: list[tuple[str, str, str, str]] = []
-    if not CHROMIUM.exists():
-        print(f"{CHROMIUM} not found: measuring the run controller only (no tabs, no playback)")
-        rows += _controller_only(args.changes)
+    handle = start_lab(host="127.0.0.1", port=0)
+    try:
+        motion, full = _probe_changes(handle.url, args.changes)
+        rows.append(_row("slider change → new motion received (ws tab)", motion))
+        rows.append(_row("slider change → full-run summary received (ws tab)", full))
+        deadline = time.monotonic() + 10
+        while handle.lab.session_list() and time.monotonic() < deadline:  # the probe's tab is gone
+            time.sleep(0.05)
+        rows += _probe_playback(handle.lab, handle.url, counts, args.seconds)
+    finally:
+        handle.stop()
+
+    if args.no_browser or not CHROMIUM.exists():
+        if not args.no_browser:
+            print(f"{CHROMIUM} not found: skipped the Chromium part")
         _print(rows)
         return 0
 
     from playwright.sync_api import sync_playwright
-
-    from server.lab import start_lab
 
     handle = start_lab(host="127.0.0.1", port=0)
     lab = handle.lab
@@ -122,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                 key = len(pages)
                 received[key] = 0
 
-                def on_ws(ws) -> None:  # count the scene/GUI update windows the browser receives
+                def on_ws(ws) -> None:  # count the update windows the browser receives
                     def on_frame(_payload) -> None:
                         received[key] += 1
                     ws.on("framereceived", on_frame)
@@ -135,32 +226,16 @@ def main(argv: list[str] | None = None) -> int:
             first = lab.session_list()[0]
             pages[0].wait_for_timeout(1500)
             motion, full = _changes(first, args.changes)
-            rows.append(_row("slider change → new motion in the tab", motion))
-            rows.append(_row("slider change → full run (dynamics, summary, plots)", full))
-
+            rows.append(_row("slider change → new motion swapped in (Chromium tab)", motion))
+            rows.append(_row("slider change → full run swapped in (Chromium tab)", full))
             for count in counts:
                 while len(pages) < count:
                     open_tab()
                 sessions = lab.wait_for_sessions(count, timeout=60)
-                for s in sessions:
-                    s.set_playing(True)
                 pages[0].wait_for_timeout(1000)
-                for s in sessions:
-                    s.frame_times.clear()
-                lab.tick_times.clear()
-                start_counts = dict(received)
-                t0 = time.perf_counter()
-                pages[0].wait_for_timeout(args.seconds * 1000)  # keeps Playwright's event loop pumping
-                elapsed = time.perf_counter() - t0
-                ticks = list(lab.tick_times)
-                per_tab = [x for s in sessions for x in s.frame_times]
-                rows.append(_row(f"frame update per tab, {count} tab(s) playing", per_tab))
-                rows.append(_row(f"playback tick (all tabs), {count} tab(s)", ticks))
-                rate = len(ticks) / elapsed
-                msgs = [(received[k] - start_counts.get(k, 0)) / elapsed for k in range(count)]
-                rows.append((f"achieved playback rate, {count} tab(s)", f"{rate:.1f}", "", "frames/s"))
-                rows.append((f"update windows received per tab, {count} tab(s)", f"{statistics.median(msgs):.1f}",
-                             f"{min(msgs):.1f} min", "per s"))
+                rows += _playback(lab, sessions, args.seconds, lambda: [received[k] for k in range(count)],
+                                  f"{count} Chromium tab(s)",
+                                  pump=lambda sec: pages[0].wait_for_timeout(sec * 1000))
             ctx.close()
     finally:
         handle.stop()

@@ -14,23 +14,22 @@ second by updating existing scene nodes only.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import threading
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 import viser
-import viser.uplot
 
 from hexlab import presets
 from hexlab.robot import LEG_NAMES
 from hexlab.scenario import Scenario
 
 from server.lab_run import (
-    LEG_CSS,
     LabError,
     PlotSpec,
     ResultCache,
@@ -79,9 +78,9 @@ class LabSession:
         self._last_tick = time.perf_counter()
         self._plots: dict[str, tuple[viser.GuiUplotHandle, tuple[str, ...]]] = {}
         self._specs: dict[str, PlotSpec] = {}
-        self._last_feasible: bool | None = None
         self._aim_camera = False
         self._summary_text = ""
+        self._notes: dict[str, Any] = {}
         self.controls: dict[str, Any] = {}
         self.controller = RunController(
             base, on_preview=self._on_preview, on_result=self._on_result, on_error=self._on_error,
@@ -172,18 +171,14 @@ class LabSession:
         handle.on_update(lambda e, path=control.path: self._on_control(path, e.target.value))
         return handle
 
-    def _quietly(self) -> Any:
-        """Context in which programmatic GUI assignments do not count as user changes."""
-        session = self
-
-        class _Quiet:
-            def __enter__(self) -> None:
-                session._quiet.on = True
-
-            def __exit__(self, *exc: object) -> None:
-                session._quiet.on = False
-
-        return _Quiet()
+    @contextlib.contextmanager
+    def _quietly(self) -> Iterator[None]:
+        """Context in which programmatic GUI assignments (this thread) do not count as user changes."""
+        self._quiet.on = True
+        try:
+            yield
+        finally:
+            self._quiet.on = False
 
     def _is_quiet(self) -> bool:
         return bool(getattr(self._quiet, "on", False))
@@ -287,16 +282,17 @@ class LabSession:
         return scenario.model_dump_json(indent=2, exclude_none=True)
 
     def show_json(self) -> None:
+        """A modal with the scenario JSON and how to run it with the CLI or the REST API."""
         text = self.scenario_json()
-        api = self.lab.api_url
-        usage = ["Save it as `scenario.json`, then", "",
+        usage = ["Save it as `scenario.json` and run it with the CLI:", "",
                  "```sh", "hexlab simulate scenario.json --out run.csv --summary summary.json", "```"]
-        if api:
+        if self.lab.api_url:
             usage += ["", "or send it to the REST API:", "", "```sh",
-                      f"curl -X POST {api.rstrip('/')}/simulate -H 'Content-Type: application/json' "
-                      "-d @scenario.json", "```"]
+                      f"curl -X POST {self.lab.api_url.rstrip('/')}/simulate "
+                      "-H 'Content-Type: application/json' -d @scenario.json", "```"]
         with self.client.gui.add_modal("Scenario JSON") as modal:
-            self.client.gui.add_markdown(f"```json\n{text}\n```\n\n" + "\n".join(usage))
+            self.client.gui.add_markdown("\n".join(usage))
+            self.client.gui.add_markdown(f"```json\n{text}\n```")
             self.client.gui.add_button("Close").on_click(lambda _: modal.close())
 
     # -- runs arriving from the controller (worker threads) --------------------------------------
@@ -345,9 +341,7 @@ class LabSession:
         if not feasible:
             warnings = list(summary.get("warnings", []))
             body = "; ".join(warnings[:3]) + (f" (+{len(warnings) - 3} more)" if len(warnings) > 3 else "")
-            self.client.add_notification("Infeasible run", body or "some steps violate a constraint",
-                                         color="yellow", auto_close_seconds=8.0)
-        self._last_feasible = feasible
+            self._notify("infeasible", "Infeasible run", body or "some steps violate a constraint", "yellow", 8.0)
 
     def _on_error(self, err: LabError) -> None:
         if self.closed:
@@ -356,8 +350,18 @@ class LabSession:
             self.error = err
             self.summary.content = (self._summary_text or summary_markdown(self.controller.current)) + \
                 f"\n\n**Not run: {err.title}.** Showing the last good run."
-            self.client.add_notification(err.title, err.body, color="red", auto_close_seconds=10.0)
+            self._notify("error", err.title, err.body, "red", 10.0)
         self.client.flush()
+
+    def _notify(self, kind: str, title: str, body: str, color: str, seconds: float) -> None:
+        """Show a notification, replacing this tab's previous one of the same kind (no pile-up)."""
+        old = self._notes.pop(kind, None)
+        if old is not None:
+            try:
+                old.remove()
+            except Exception:  # noqa: BLE001 - already closed by the user or timed out
+                pass
+        self._notes[kind] = self.client.add_notification(title, body, color=color, auto_close_seconds=seconds)
 
     # -- plots -----------------------------------------------------------------------------------
     def _update_plots(self, view: RunView) -> None:
@@ -466,6 +470,9 @@ class Lab:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, api_url: str | None = None, *,
                  fps: float = FPS, debounce: float = DEBOUNCE_S, dynamics: bool | None = None,
                  default_preset: str = presets.DEFAULT, verbose: bool = False) -> None:
+        # A tab that closes between the ticker's liveness check and its pose update makes viser
+        # warn that the update will never be delivered; that race is harmless here.
+        warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
         self.api_url = api_url
         self.fps = fps
         self.debounce = debounce

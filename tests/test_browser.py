@@ -37,8 +37,9 @@ def lab():
 
 @pytest.fixture(scope="module")
 def playwright() -> Iterator[object]:
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
+    from playwright.sync_api import sync_playwright  # a dev dependency: missing is an error, not a skip
+
+    with sync_playwright() as p:
         yield p
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 import threading
 import time
@@ -63,6 +64,88 @@ def test_lab_starts_serves_and_stops_cleanly() -> None:
     assert _wait(lambda: {t.ident for t in threading.enumerate() if t.is_alive()} <= before), \
         f"threads left running: {[t.name for t in threading.enumerate() if t.ident not in before]}"
     handle.stop()  # idempotent
+
+
+# ---- a tab over the websocket (viser's protocol, no browser) --------------------------------------
+NEW_NODE_TYPES = {"MeshMessage", "FrameMessage", "GlbMessage", "LineSegmentsMessage", "ArrowMessage",
+                  "IcosphereMessage", "GridMessage", "PointCloudMessage"}
+
+
+@pytest.fixture(scope="module")
+def lab():
+    handle = start_lab(host="127.0.0.1", port=0)
+    yield handle
+    handle.stop()
+
+
+def _probe(lab, count: int):
+    from server.lab_probe import LabProbe
+
+    probe = LabProbe(lab.url)
+    sessions = lab.lab.wait_for_sessions(count, timeout=30)
+    assert probe.wait_for(lambda m: "P_av" in str(m.get("updates", m.get("props", ""))), timeout=20)
+    return probe, sessions
+
+
+def test_a_tab_gets_meshes_once_and_pose_updates_per_frame(lab) -> None:
+    probe, _ = _probe(lab, 1)
+    try:
+        time.sleep(0.8)
+        initial = [m["type"] for m in probe.messages()]
+        assert initial.count("MeshMessage") >= 27  # trunk, payload, 24 leg parts, terrain
+        mark = len(probe.windows)
+        time.sleep(1.0)
+        playback = probe.messages(mark)
+        windows = len(probe.windows) - mark
+        types = {m["type"] for m in playback}
+        assert not types & NEW_NODE_TYPES, f"playback sent new nodes: {types & NEW_NODE_TYPES}"
+        assert {"SetPositionMessage", "SetOrientationMessage"} <= types
+        assert windows >= 15, f"only {windows} update windows in 1 s of playback"
+        moved = {m.get("name") for m in playback if m["type"] == "SetPositionMessage"}
+        turned = {m.get("name") for m in playback if m["type"] == "SetOrientationMessage"}
+        assert "/robot/base" in moved  # the floating base walks (its attitude is constant here)
+        assert any(str(n).startswith("/robot/base/leg") for n in turned)
+    finally:
+        probe.close()
+
+
+def test_a_control_change_from_the_tab_produces_a_new_run(lab) -> None:
+    probe, sessions = _probe(lab, 1)
+    try:
+        uuid = probe.gui_uuid("Duty factor")
+        mark = len(probe.windows)
+        probe.set_gui(uuid, 0.75)
+        new_motion = probe.wait_for(lambda m: m.get("type") == "LineSegmentsMessage"
+                                    and m.get("name") == "/overlay/trajectories", timeout=20, since=mark)
+        assert new_motion is not None
+        summary = probe.wait_for(lambda m: "DF 0.75" in str(m.get("updates", "")) and
+                                 "P_av" in str(m.get("updates", "")), timeout=20, since=mark)
+        assert summary is not None
+        uuid = probe.gui_uuid("Stroke (m)")
+        mark = len(probe.windows)
+        probe.set_gui(uuid, 0.2)
+        note = probe.wait_for(lambda m: m.get("type") == "NotificationShowMessage", timeout=20, since=mark)
+        assert note is not None and re.search(r"Leg \d \(", note[1]["props"]["title"])
+        assert "Traceback" not in note[1]["props"]["body"]
+    finally:
+        probe.close()
+
+
+def test_two_tabs_hold_their_own_scenarios(lab) -> None:
+    first, _ = _probe(lab, 1)
+    second, _ = _probe(lab, 2)
+    try:
+        mark = len(second.windows)
+        first.set_gui(first.gui_uuid("Speed (m/s)"), 0.15)
+        assert first.wait_for(lambda m: "at 0.15 m/s" in str(m.get("updates", "")), timeout=20)
+        time.sleep(0.5)
+        assert not any("0.15 m/s" in str(m) for m in second.messages(mark))
+        speeds = sorted(s.controller.current.scenario.motion.speed for s in lab.lab.session_list())
+        assert speeds == [pytest.approx(0.1), pytest.approx(0.15)]
+    finally:
+        first.close()
+        second.close()
+    assert _wait(lambda: len(lab.lab.session_list()) == 0), "sessions of closed tabs were not dropped"
 
 
 # ---- the run controller (core session logic) -----------------------------------------------------

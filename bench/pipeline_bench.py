@@ -22,7 +22,7 @@ from hexlab.kinematics import inverse_kinematics, joint_accelerations, joint_rat
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
 from hexlab.planner import plan
 from hexlab.simulate import simulate
-from hexlab.stability import dgsm, nesm, support_polygon
+from hexlab.stability import margins_over_time
 
 REPEATS = 5
 
@@ -46,7 +46,7 @@ def main(preset: str = "tripod-flat") -> dict[str, float]:
     q, v, a = pinocchio_states(rm, motion)
     gammas, _, _, _ = foot_geometry(motion, contact_params(motion))
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
-    feet = FootConstraints(friction_pyramid(motion.terrain.mu, up), up)
+    feet = FootConstraints(friction_pyramid(motion.terrain.mu, up))
     steps = [dyn.step(q[k], v[k], a[k], gammas[k]) for k in range(n)]
 
     rot = motion.base_rotation
@@ -68,12 +68,11 @@ def main(preset: str = "tripod-flat") -> dict[str, float]:
         for k in range(n):
             distribute(steps[k], motion.contact[k], feet, 6.0)
 
+    zeros = np.zeros((n, 3))
+
     def stability_all() -> None:
-        for k in range(n):
-            f = motion.feet[k, motion.contact[k]]
-            poly = support_polygon(f)
-            nesm(motion.com[k], f, poly)
-            dgsm(motion.com[k], f, motion.robot.mass, np.zeros(3), np.zeros(3), polygon=poly)
+        margins_over_time(motion.com, motion.feet, motion.contact, motion.robot.mass, zeros, zeros,
+                          motion.com[:, :2])
 
     # the floor: one bare RNEA and one bare QP of the same size, per step
     P = np.eye(9)
@@ -92,7 +91,7 @@ def main(preset: str = "tripod-flat") -> dict[str, float]:
         "IK + rates + accelerations": _median_us(ik, n),
         "RNEA + Jacobians (affine τ)": _median_us(rnea_all, n),
         "QP distribution": _median_us(qp_all, n),
-        "stability (NESM, DGSM)": _median_us(stability_all, n),
+        "stability (SSM, NESM, DGSM, ZMP)": _median_us(stability_all, n),
         "whole pipeline (simulate)": _median_us(lambda: simulate(scenario), n),
         "floor: one RNEA + one QP": _median_us(floor, n),
     }

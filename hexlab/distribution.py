@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 from qpsolvers import solve_qp
 
-from hexlab.contact import required_friction
 from hexlab.dynamics import AffineTorques
 from hexlab.robot import JOINT_NAMES
 
@@ -33,11 +32,10 @@ SLACK_WEIGHT = 1e6
 
 @dataclass(frozen=True)
 class FootConstraints:
-    """Per-step constraint data of the feet: friction rows (6, 4, 3) in G0, ``Q·F ≥ 0``, optional
-    slip equalities (6, 2, 3) with NaN rows for non-slipping feet, terrain normals (6, 3) in G0."""
+    """Per-step constraint data of the feet: friction rows (6, 4, 3) in G0, ``Q·F ≥ 0``, and
+    optional slip equalities (6, 2, 3) with NaN rows for non-slipping feet."""
 
     pyramids: FloatArray
-    normals: FloatArray
     slip_rows: FloatArray | None = None
 
 
@@ -48,7 +46,6 @@ class Distribution:
     forces: FloatArray
     torques: FloatArray
     feasible: bool
-    mu_required: float
     violations: list[str] = field(default_factory=list)
 
 
@@ -64,11 +61,11 @@ def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConst
     q = u_block.T @ V
     A = np.concatenate(list(affine.A_base[legs]), axis=1)
     b = affine.b_base.copy()
-    if feet.slip_rows is not None:
-        rows = [(_embed(feet.slip_rows[i], j, n)) for j, i in enumerate(legs) if np.isfinite(feet.slip_rows[i]).all()]
-        if rows:
-            A = np.vstack([A, *rows])
-            b = np.concatenate([b, np.zeros(2 * len(rows))])
+    slipping = [] if feet.slip_rows is None else [
+        j for j, i in enumerate(legs) if np.isfinite(feet.slip_rows[i]).all()]
+    if slipping:
+        A = np.vstack([A, *(_embed(feet.slip_rows[legs[j]], j, n) for j in slipping)])
+        b = np.concatenate([b, np.zeros(2 * len(slipping))])
     friction = _block_diag(feet.pyramids[legs])  # (4k, n)
     G = np.vstack([-friction, u_block, -u_block])
     h = np.concatenate([np.zeros(4 * len(legs)), torque_limit - V, torque_limit + V])
@@ -76,19 +73,24 @@ def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConst
     feasible = x is not None
     violations: list[str] = []
     if x is None:
-        x, violations = _relaxed(P, q, G, h, A, b, legs, torque_limit, V, u_block, solver)
+        x, violations = _relaxed(P, q, G, h, A, b, legs, slipping, torque_limit, V, u_block, solver)
     forces = np.zeros((6, 3))
     forces[legs] = x.reshape(-1, 3)
     torques = affine.V + np.einsum("lij,lj->li", affine.U, forces)
-    mu = required_friction(forces[legs], feet.normals[legs])
-    return Distribution(forces=forces, torques=torques, feasible=feasible and not violations,
-                        mu_required=float(np.max(mu)) if len(legs) else 0.0, violations=violations)
+    return Distribution(forces=forces, torques=torques, feasible=feasible and not violations, violations=violations)
 
 
 def _relaxed(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
-             legs: NDArray[np.intp], torque_limit: float, V: FloatArray, u_block: FloatArray,
-             solver: str) -> tuple[FloatArray, list[str]]:
-    """Soft friction and torque rows: ``G x − s ≤ h``, cost + ½·w·|s|², then name the violations."""
+             legs: NDArray[np.intp], slipping: list[int], torque_limit: float, V: FloatArray,
+             u_block: FloatArray, solver: str) -> tuple[FloatArray, list[str]]:
+    """Soft friction, slip and torque rows: ``G x − s ≤ h``, cost + ½·w·|s|²; name the violations.
+
+    Only the six balance rows stay hard; the slip equalities become two soft inequalities each.
+    """
+    slip_rows = A[6:]
+    A, b = A[:6], b[:6]
+    G = np.vstack([G, slip_rows, -slip_rows])
+    h = np.concatenate([h, np.zeros(2 * len(slip_rows))])
     n, m = P.shape[0], G.shape[0]
     big_p = np.zeros((n + m, n + m))
     big_p[:n, :n] = P
@@ -107,6 +109,11 @@ def _relaxed(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: Floa
     for j, leg in enumerate(legs):
         if friction[j] > 1e-6:
             violations.append(f"friction: leg {leg + 1} outside its friction pyramid by {friction[j]:.3g} N")
+    if slipping:
+        off = np.abs(slip_rows @ forces).reshape(-1, 2).max(axis=1)
+        for j, size in zip(slipping, off):
+            if size > 1e-6:
+                violations.append(f"slip: leg {legs[j] + 1} misses its sliding friction μ(v)·F_n by {size:.3g} N")
     tau = V + u_block @ forces
     for r in np.flatnonzero(np.abs(tau) > torque_limit + 1e-6):
         leg, joint = legs[r // 3] + 1, JOINT_NAMES[r % 3]

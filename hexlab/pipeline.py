@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from hexlab.contact import (
     ContactParams,
+    required_friction,
     contact_arm,
     friction_coefficient,
     friction_pyramid,
@@ -35,7 +36,7 @@ from hexlab.model import RobotModel, build_model
 from hexlab.planner import MotionPlan
 from hexlab.results import joint_columns, leg_columns
 from hexlab.robot import GRAVITY, JOINT_NAMES, Robot
-from hexlab.stability import dgsm, polygon_margin, support_polygon, zmp_from_wrench
+from hexlab.stability import margins_over_time, zmp_from_wrench
 
 FloatArray = NDArray[np.float64]
 IMPACT_SPEED_CAP = 1e-5
@@ -118,8 +119,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     forces = np.zeros((n, 6, 3))
     torques = np.zeros((n, 6, 3))
     feasible = np.ones(n, dtype=bool)
-    mu_required = np.zeros(n)
-    dgsm_values, zmp_xy, zmp_margin = np.zeros(n), np.zeros((n, 2)), np.zeros(n)
+    com, centroidal = np.zeros((n, 3)), np.zeros((n, 6))
     problems: Counter[str] = Counter()
     first_problem: dict[str, float] = {}
     base_residual = np.zeros(n)
@@ -127,11 +127,10 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     for k in range(n):
         stance = motion.contact[k]
         step = dyn.step(q[k], v[k], a[k], gammas[k])
-        feet = FootConstraints(pyramids=pyramids[k], normals=normals_w[k],
-                               slip_rows=None if slip_rows is None else slip_rows[k])
+        feet = FootConstraints(pyramids=pyramids[k], slip_rows=None if slip_rows is None else slip_rows[k])
         dist = distribute(step, stance, feet, limit, scenario.dynamics.solver)
         forces[k], torques[k] = dist.forces, dist.torques
-        feasible[k], mu_required[k] = dist.feasible, dist.mu_required
+        feasible[k] = dist.feasible
         for text in dist.violations:
             key = text.split(" by ")[0].split(" needs ")[0]
             problems[key] += 1
@@ -144,16 +143,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
             first_problem.setdefault(key, float(motion.t[k]))
             feasible[k] = False
         base_residual[k] = np.abs(np.einsum("lij,lj->i", step.A_base[stance], dist.forces[stance]) - step.b_base).max()
-        # stability from the solved forces and pinocchio's momenta
-        legs = np.flatnonzero(stance)
-        feet_k = motion.feet[k, legs]
-        polygon = support_polygon(feet_k)
-        linear, angular = step.centroidal[:3], step.centroidal[3:]
-        h_o = np.cross(step.com, linear) + angular
-        dgsm_values[k] = dgsm(step.com, feet_k, robot.mass, linear, h_o, GRAVITY, polygon).value
-        moments = np.cross(motion.feet[k], forces[k]) + np.einsum("lij,lj->li", gammas[k], forces[k])
-        zmp_xy[k] = zmp_from_wrench(forces[k].sum(0), moments.sum(0), float(feet_k[:, 2].mean()))
-        zmp_margin[k] = polygon_margin(zmp_xy[k], feet_k, polygon).value
+        com[k], centroidal[k] = step.com, step.centroidal  # momenta about the COM (pinocchio)
 
     if scenario.dynamics.impact == "superpose":
         _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, dyn, q, v, a, gammas)
@@ -168,9 +158,15 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     series.update(zip(leg_columns("f"), forces.reshape(n, 18).T))
     series.update(zip(joint_columns("tau"), tau.T))
     series["power_W"] = power
-    series["dgsm"] = dgsm_values
+    linear = centroidal[:, :3]
+    angular_o = np.cross(com, linear) + centroidal[:, 3:]
+    moments = np.cross(motion.feet, forces) + np.einsum("nlij,nlj->nli", gammas, forces)
+    ground = np.where(motion.contact, motion.feet[..., 2], 0.0).sum(1) / motion.contact.sum(1)
+    zmp_xy = zmp_from_wrench(forces.sum(1), moments.sum(1), ground)
+    mu_all = required_friction(forces, normals_w)
+    mu_required = np.where(motion.contact, mu_all, 0.0).max(axis=1)
+    series.update(margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, GRAVITY))
     series["zmp_x"], series["zmp_y"] = zmp_xy.T
-    series["zmp_margin_m"] = zmp_margin
     series["mu_required"] = mu_required
     series["feasible"] = feasible.astype(np.int8)
 
@@ -191,8 +187,8 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
         "regeneration": rule,
         "tau_max_Nm": float(np.abs(torques).max()),
         "tau_max_by_joint_Nm": {name: float(np.abs(torques[..., j]).max()) for j, name in enumerate(JOINT_NAMES)},
-        "dgsm_min": float(dgsm_values.min()),
-        "zmp_margin_min_m": float(zmp_margin.min()),
+        "dgsm_min": float(series["dgsm"].min()),
+        "zmp_margin_min_m": float(series["zmp_margin_m"].min()),
         "mu_required_max": float(mu_required.max()),
         "sum_fz_N": {"min": float(sum_fz.min()), "mean": float(sum_fz.mean()), "max": float(sum_fz.max())},
         "base_residual_max": float(base_residual.max()),

@@ -16,7 +16,7 @@ from hexlab.frames import matrix_to_quaternion
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result, joint_columns, json_safe, leg_columns
 from hexlab.scenario import Scenario
-from hexlab.stability import nesm, ssm, support_polygon
+from hexlab.stability import margins_over_time
 
 
 def simulate(scenario: Scenario, kinematics_only: bool = False) -> Result:
@@ -32,12 +32,10 @@ def simulate(scenario: Scenario, kinematics_only: bool = False) -> Result:
         "steps": len(motion.t),
         "cycle_ends_s": motion.cycle_ends.tolist(),
     }
-    static = static_stability(motion)
-    series.update(static)
-    summary["ssm_min_m"] = float(np.min(static["ssm_m"]))
-    summary["nesm_min_m"] = float(np.min(static["nesm_m"]))
     extras: dict[str, Any] = {"plan": motion}
-    if not kinematics_only:
+    if kinematics_only:
+        series.update(margins_over_time(motion.com, motion.feet, motion.contact))
+    else:
         from hexlab.pipeline import dynamics_series
 
         dyn_series, dyn_summary, dyn_extras = dynamics_series(motion)
@@ -45,6 +43,12 @@ def simulate(scenario: Scenario, kinematics_only: bool = False) -> Result:
         summary["warnings"] += dyn_summary.pop("warnings")
         summary.update(dyn_summary)
         extras.update(dyn_extras)
+    summary["ssm_min_m"] = float(np.min(series["ssm_m"]))
+    summary["nesm_min_m"] = float(np.min(series["nesm_m"]))
+    if summary["ssm_min_m"] < 0.0:
+        k = int(np.argmin(series["ssm_m"]))
+        summary["warnings"].append(f"statically unstable: the COM leaves the support polygon (SSM "
+                                   f"{summary['ssm_min_m'] * 1e3:.1f} mm at t = {motion.t[k]:.2f} s)")
     return Result(scenario=scenario, series=series, summary=json_safe(summary), extras=extras)
 
 
@@ -61,22 +65,3 @@ def kinematic_series(motion: MotionPlan) -> dict[str, np.ndarray]:
     columns.update(zip(leg_columns("contact", ("",)), motion.contact.astype(np.int8).T))
     columns.update(zip(("com_x", "com_y", "com_z"), motion.com.T))
     return columns
-
-
-def static_stability(motion: MotionPlan) -> dict[str, np.ndarray]:
-    """SSM and NESM (m) at every step, and the legs (1..6) at the ends of the least-stable edge."""
-    n = len(motion.t)
-    out = {name: np.empty(n) for name in ("ssm_m", "nesm_m")}
-    edge = np.zeros((n, 2), dtype=np.int8)
-    for k in range(n):
-        legs = np.flatnonzero(motion.contact[k])
-        feet = motion.feet[k, legs]
-        polygon = support_polygon(feet)
-        out["ssm_m"][k] = ssm(motion.com[k], feet, polygon).value
-        margin = nesm(motion.com[k], feet, polygon)
-        out["nesm_m"][k] = margin.value
-        if margin.edge >= 0:
-            a, b = polygon[margin.edge], polygon[(margin.edge + 1) % len(polygon)]
-            edge[k] = legs[a] + 1, legs[b] + 1
-    out["nesm_edge_a"], out["nesm_edge_b"] = edge.T
-    return out

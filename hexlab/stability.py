@@ -415,7 +415,7 @@ def zmp(
     return zmp_from_wrench(force, hd + _cross(c, force), ground_height)
 
 
-def zmp_from_wrench(force_sum: ArrayLike, moment_about_origin: ArrayLike, ground_height: float) -> FloatArray:
+def zmp_from_wrench(force_sum: ArrayLike, moment_about_origin: ArrayLike, ground_height: ArrayLike) -> FloatArray:
     """Zero-moment point (centre of pressure) of a ground wrench on the plane ``z = ground_height``.
 
     With ``F = Σ F_i`` and ``M_O = Σ (r_i × F_i + T_i)`` (all foot forces ``F_i`` at contact points
@@ -424,27 +424,119 @@ def zmp_from_wrench(force_sum: ArrayLike, moment_about_origin: ArrayLike, ground
     ``p_x = (z_0 F_x - M_y)/F_z``, ``p_y = (z_0 F_y + M_x)/F_z``.
 
     Args:
-        force_sum: total ground force on the robot in G0, shape ``(3,)`` (N).
-        moment_about_origin: total ground moment about the G0 origin, shape ``(3,)`` (N·m).
-        ground_height: G0 height ``z_0`` of the plane (m).
+        force_sum: total ground force on the robot in G0, shape ``(..., 3)`` (N).
+        moment_about_origin: total ground moment about the G0 origin, shape ``(..., 3)`` (N·m).
+        ground_height: G0 height ``z_0`` of the plane (m), shape ``(...)``.
 
     Returns:
-        ``(x, y)`` in G0 (m); ``(nan, nan)`` if ``F_z`` is not positive (robot not pushed up).
+        ``(..., 2)``: ``(x, y)`` in G0 (m); NaN where ``F_z`` is not positive (robot not pushed up).
     """
-    force = _vec(force_sum, 3, "force_sum")
-    mom = _vec(moment_about_origin, 3, "moment_about_origin")
-    z0 = float(ground_height)
-    fz = force[2]
-    scale = float(np.linalg.norm(force))
-    if not (np.isfinite(fz) and fz > _REL_TOL * scale and np.isfinite(z0) and np.all(np.isfinite(mom))):
-        return np.full(2, np.nan)
-    return np.array([(z0 * force[0] - mom[1]) / fz, (z0 * force[1] + mom[0]) / fz])
+    force = np.asarray(force_sum, dtype=float)
+    mom = np.asarray(moment_about_origin, dtype=float)
+    if force.shape[-1:] != (3,) or mom.shape != force.shape:
+        raise ValueError(f"force_sum and moment_about_origin: expected matching (..., 3), got {force.shape}, {mom.shape}")
+    z0 = np.asarray(ground_height, dtype=float)
+    fz = force[..., 2]
+    pushed = np.isfinite(fz) & (fz > _REL_TOL * np.linalg.norm(force, axis=-1)) & np.isfinite(z0)
+    pushed &= np.all(np.isfinite(mom), axis=-1)
+    safe = np.where(pushed, fz, 1.0)
+    p = np.stack([(z0 * force[..., 0] - mom[..., 1]) / safe, (z0 * force[..., 1] + mom[..., 0]) / safe], axis=-1)
+    return np.where(pushed[..., None], p, np.nan)
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole runs at once
+
+
+def margins_over_time(
+    com: ArrayLike,
+    feet: ArrayLike,
+    contact: ArrayLike,
+    mass: float | None = None,
+    linear_momentum: ArrayLike | None = None,
+    angular_momentum_o: ArrayLike | None = None,
+    zmp_xy: ArrayLike | None = None,
+    g: float = G,
+) -> dict[str, FloatArray]:
+    """SSM, NESM (with its least-stable edge), DGSM and the ZMP margin of a whole run, vectorised.
+
+    The same quantities as :func:`ssm`, :func:`nesm`, :func:`dgsm` and :func:`polygon_margin`,
+    evaluated for every step at once. The run is split into stretches of constant contact; in
+    each, the stance feet stand still (or slip slowly), so the support polygon's vertex order is
+    taken from the stretch's first step and the margins are computed for all its steps together.
+
+    Args:
+        com: system COM per step in G0, shape ``(n, 3)`` (m).
+        feet: all six foot positions per step in G0, shape ``(n, 6, 3)`` (m).
+        contact: support flags, shape ``(n, 6)``.
+        mass, linear_momentum, angular_momentum_o: for DGSM (kg, ``(n, 3)`` kg·m/s, ``(n, 3)``
+            kg·m²/s about the G0 origin); DGSM is skipped when they are None.
+        zmp_xy: ZMP per step, shape ``(n, 2)`` (m); its margin is skipped when None.
+
+    Returns:
+        ``ssm_m``, ``nesm_m``, ``nesm_edge_a``, ``nesm_edge_b`` (leg numbers 1..6 of the
+        least-stable NESM edge, 0 if degenerate) and, when their inputs are given, ``dgsm`` and
+        ``zmp_margin_m``. Degenerate supports give ``-inf``.
+    """
+    c = np.asarray(com, dtype=float)
+    f = np.asarray(feet, dtype=float)
+    down = np.asarray(contact, dtype=bool)
+    n = len(c)
+    out = {"ssm_m": np.full(n, -np.inf), "nesm_m": np.full(n, -np.inf)}
+    edge_legs = np.zeros((n, 2), dtype=np.int8)
+    dynamic = mass is not None and linear_momentum is not None and angular_momentum_o is not None
+    if dynamic:
+        lin, ang = np.asarray(linear_momentum, dtype=float), np.asarray(angular_momentum_o, dtype=float)
+        out["dgsm"] = np.full(n, -np.inf)
+    if zmp_xy is not None:
+        zp = np.asarray(zmp_xy, dtype=float)
+        out["zmp_margin_m"] = np.full(n, -np.inf)
+    change = np.flatnonzero(np.any(down[1:] != down[:-1], axis=1)) + 1
+    for start, stop in zip(np.r_[0, change], np.r_[change, n]):
+        legs = np.flatnonzero(down[start])
+        steps = slice(start, stop)
+        v = legs[support_polygon(f[start, legs])]
+        if v.size < 3:
+            continue
+        pa, pb = f[steps][:, v], f[steps][:, np.roll(v, -1)]
+        d = pb - pa
+        e = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        w = c[steps, None, :] - pa
+        out["ssm_m"][steps] = _line_distances(c[steps, :2], pa, d).min(axis=1)
+        r = w - np.sum(w * e, axis=-1, keepdims=True) * e
+        r_norm = np.linalg.norm(r, axis=-1)
+        cos_psi = np.sqrt(np.clip(1.0 - e[..., 2] ** 2, 0.0, 1.0))
+        barrier = np.maximum(r_norm * cos_psi - r[..., 2], 0.0)
+        side = e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0]
+        h = np.where(side < 0.0, -barrier, barrier)
+        weakest = np.argmin(h, axis=1)
+        out["nesm_m"][steps] = h[np.arange(len(h)), weakest]
+        edge_legs[steps, 0] = v[weakest] + 1
+        edge_legs[steps, 1] = np.roll(v, -1)[weakest] + 1
+        if dynamic:
+            h_pa = ang[steps, None, :] - _cross(pa, lin[steps, None, :])
+            h_l = np.sum(h_pa * e, axis=-1)
+            h_ref = np.sign(h) * mass * np.sqrt(2.0 * g * np.abs(h)) * r_norm
+            out["dgsm"][steps] = (h_ref - h_l).min(axis=1)
+        if zmp_xy is not None:
+            margin = _line_distances(zp[steps], pa, d).min(axis=1)
+            out["zmp_margin_m"][steps] = np.where(np.isfinite(margin), margin, -np.inf)
+    out["nesm_edge_a"], out["nesm_edge_b"] = edge_legs.T
+    return out
+
+
+def _line_distances(point_xy: FloatArray, pa: FloatArray, d: FloatArray) -> FloatArray:
+    """Signed XY distances (m, ..., edges) of points (..., 2) to edge lines from ``pa`` along ``d``."""
+    wx = point_xy[:, None, 0] - pa[..., 0]
+    wy = point_xy[:, None, 1] - pa[..., 1]
+    return (d[..., 0] * wy - d[..., 1] * wx) / np.hypot(d[..., 0], d[..., 1])
 
 
 __all__ = [
     "G",
     "Margin",
     "dgsm",
+    "margins_over_time",
     "nesm",
     "polygon_margin",
     "ssm",

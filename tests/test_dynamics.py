@@ -47,7 +47,7 @@ def test_static_stance_balances_the_weight_and_matches_gravity_torques(robot: Ro
     step = dyn.step(config, zero, zero, np.zeros((6, 3, 3)))
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
     stance = np.ones(6, dtype=bool)
-    dist = distribute(step, stance, FootConstraints(friction_pyramid(0.3, up), up), 6.0)
+    dist = distribute(step, stance, FootConstraints(friction_pyramid(0.3, up)), 6.0)
     assert dist.feasible
     np.testing.assert_allclose(dist.forces.sum(axis=0), [0.0, 0.0, robot.mass * GRAVITY], atol=1e-7)
     # second route: pinocchio's static torque with the same foot forces as external forces
@@ -80,7 +80,7 @@ def test_qp_optimum_is_invariant_to_the_book_torque_sign(robot: Robot, robot_mod
     flipped = type(step)(V=-step.V, U=-step.U, A_base=step.A_base, b_base=step.b_base, com=step.com,
                          centroidal=step.centroidal, centroidal_rate=step.centroidal_rate)
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
-    feet = FootConstraints(friction_pyramid(0.3, up), up)
+    feet = FootConstraints(friction_pyramid(0.3, up))
     a = distribute(step, np.ones(6, bool), feet, 6.0)
     b = distribute(flipped, np.ones(6, bool), feet, 6.0)
     np.testing.assert_allclose(a.forces, b.forces, atol=1e-6)
@@ -157,3 +157,22 @@ def test_chapter4_trends_hold_on_small_sweeps() -> None:
     assert wave["nesm_min_m"] > tripod["nesm_min_m"]
     low, high = _summary("tripod-flat", {"stance.body_height": 0.09}), _summary("tripod-flat", {"stance.body_height": 0.13})
     assert high["nesm_min_m"] < low["nesm_min_m"]
+
+
+def test_fast_slip_uses_sliding_friction_or_says_why_not() -> None:
+    """Feet slipping faster than v_s get F_t = −|μ(v)|F_n along the slip (spec §13 A5)."""
+    slow = simulate(presets.load("tripod-flat").with_overrides({"slip.speed": 0.005, "gait.cycles": 1}))
+    assert slow.summary["feasible"] is True  # below v_s = 0.01 m/s the static pyramid applies
+    fast = simulate(presets.load("tripod-flat").with_overrides({"slip.speed": 0.015, "gait.cycles": 1}))
+    plan = fast.extras["plan"]
+    forces = fast.extras["forces"]
+    speed = np.linalg.norm(plan.slip_velocity, axis=-1)
+    sliding = plan.contact & (speed > 0.01)
+    ok = fast.series["feasible"].astype(bool)
+    for k, leg in zip(*np.nonzero(sliding & ok[:, None])):
+        f, v = forces[k, leg], plan.slip_velocity[k, leg]
+        along = f[:2] @ v[:2] / np.linalg.norm(v[:2])
+        assert along < 0.0  # friction opposes the slip
+    if not ok.all():  # three feet sliding the same way cannot balance: the run says so
+        assert any(w.startswith("slip: leg") for w in fast.summary["warnings"])
+    np.testing.assert_allclose(forces.sum(axis=1)[:, 2].mean(), 65.727, rtol=0.01)

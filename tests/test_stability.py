@@ -403,3 +403,28 @@ def test_precomputed_polygon_gives_same_result() -> None:
     v = support_polygon(RECT)
     assert nesm(COM, RECT, polygon=v).value == nesm(COM, RECT).value
     assert ssm(COM, RECT, polygon=v).edge == ssm(COM, RECT).edge
+
+
+def test_margins_over_time_equal_the_per_step_functions() -> None:
+    """The vectorised run margins against the per-step functions (hull recomputed every step)."""
+    from hexlab import presets
+    from hexlab.planner import plan
+    from hexlab.stability import dgsm, margins_over_time, nesm, polygon_margin, ssm, support_polygon
+
+    motion = plan(presets.load("bank-crab").with_overrides({"slip.speed": 0.003, "gait.cycles": 1}))
+    n = len(motion.t)
+    rng = np.random.default_rng(2)
+    lin, ang = rng.normal(0, 0.2, (n, 3)), rng.normal(0, 0.05, (n, 3))
+    zmp_xy = motion.com[:, :2] + rng.normal(0, 0.02, (n, 2))
+    out = margins_over_time(motion.com, motion.feet, motion.contact, 6.7, lin, ang, zmp_xy)
+    for k in range(n):
+        legs = np.flatnonzero(motion.contact[k])
+        f = motion.feet[k, legs]
+        poly = support_polygon(f)
+        assert out["ssm_m"][k] == pytest.approx(ssm(motion.com[k], f, poly).value, abs=1e-12)
+        margin = nesm(motion.com[k], f, poly)
+        assert out["nesm_m"][k] == pytest.approx(margin.value, abs=1e-12)
+        a, b = margin.edge_vertices()
+        assert (out["nesm_edge_a"][k], out["nesm_edge_b"][k]) == (legs[a] + 1, legs[b] + 1)
+        assert out["dgsm"][k] == pytest.approx(dgsm(motion.com[k], f, 6.7, lin[k], ang[k], polygon=poly).value, abs=1e-12)
+        assert out["zmp_margin_m"][k] == pytest.approx(polygon_margin(zmp_xy[k], f, poly).value, abs=1e-12)

@@ -176,6 +176,13 @@ class Terrain(ABC):
         (x0, x1), (y0, y1) = _check_rect(self._name, x_range, y_range)
         _check_range(f"{self._name}.mesh.resolution", resolution, 0.0, 1.0, "m", lo_open=True)
         _check_range(f"{self._name}.mesh.thickness", thickness, 0.0, 1.0, "m")
+        xs, ys, zs = self._surface_grid((x0, x1), (y0, y1), resolution)
+        return self._grid_mesh(xs, ys, zs, thickness)
+
+    def _surface_grid(self, x_range: tuple[float, float], y_range: tuple[float, float],
+                      resolution: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Grid ``xs``, ``ys`` and heights ``zs[i, j] = h(xs[j], ys[i])`` covering a G rectangle."""
+        (x0, x1), (y0, y1) = x_range, y_range
         nx = math.ceil((x1 - x0) / resolution - 1e-9) + 1
         ny = math.ceil((y1 - y0) / resolution - 1e-9) + 1
         if nx * ny > _MAX_MESH_POINTS:
@@ -184,8 +191,7 @@ class Terrain(ABC):
                 f"out of range [1, {_MAX_MESH_POINTS}]; use a coarser resolution"
             )
         xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
-        zs = self.height(xs[None, :], ys[:, None])
-        return self._grid_mesh(xs, ys, zs, thickness)
+        return xs, ys, self.height(xs[None, :], ys[:, None])
 
     def _grid_mesh(
         self, xs: FloatArray, ys: FloatArray, zs: FloatArray, thickness: float
@@ -300,30 +306,19 @@ class Staircase(Terrain):
         ys = np.concatenate([[a[1], b[1]], self._edges_within(min(a[1], b[1]), max(a[1], b[1]))])
         return float(np.max(self.height(0.0, ys)))
 
-    def mesh(
-        self,
-        x_range: tuple[float, float],
-        y_range: tuple[float, float],
-        resolution: float = 0.02,
-        thickness: float = 0.02,
-    ) -> trimesh.Trimesh:
-        """Display mesh of the stairs over a G rectangle, vertices in G0 (m).
-
-        Treads are exactly flat and risers exactly vertical (each edge is a pair of grid rows
-        at the same ``y``), so the mesh needs only the rectangle corners and the edges inside
-        it: ``resolution`` (m, ``(0, 1]``) is validated but not needed. ``thickness`` as in
-        :meth:`Terrain.mesh`.
-        """
-        (x0, x1), (y0, y1) = _check_rect(self._name, x_range, y_range)
-        _check_range("staircase.mesh.resolution", resolution, 0.0, 1.0, "m", lo_open=True)
-        _check_range("staircase.mesh.thickness", thickness, 0.0, 1.0, "m")
+    def _surface_grid(self, x_range: tuple[float, float], y_range: tuple[float, float],
+                      resolution: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Treads exactly flat and risers exactly vertical: each edge is a pair of grid rows at the
+        same ``y``, so the grid needs only the rectangle corners and the edges inside it
+        (``resolution`` is not needed)."""
+        (x0, x1), (y0, y1) = x_range, y_range
         inner = self._edges_within(y0, y1)
         inner = inner[(inner > y0) & (inner < y1)]
         bounds = np.concatenate([[y0], inner, [y1]])
         levels = self.height(0.0, 0.5 * (bounds[:-1] + bounds[1:]))
         ys = np.repeat(bounds, 2)[1:-1]  # each interval contributes its two end rows
         zs = np.repeat(levels, 2)[:, None] * np.ones(2)
-        return self._grid_mesh(np.array([x0, x1]), ys, zs, thickness)
+        return np.array([x0, x1]), ys, zs
 
     def _edges_within(self, lo: float, hi: float) -> FloatArray:
         """Riser positions ``y_k`` (m, G) with ``lo ≤ y_k ≤ hi``, ascending."""

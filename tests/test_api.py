@@ -8,9 +8,6 @@ import io
 import os
 import shutil
 import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,6 +25,7 @@ from hexlab import presets
 from hexlab.scenario import Scenario
 from server.api import create_app
 from server.settings import Settings
+from tests.servers import start_server
 
 API = "/api/v1"
 ROOT = Path(__file__).resolve().parents[1]
@@ -268,38 +266,10 @@ def _wait(c: TestClient | httpx.Client, job_id: str, timeout: float = 30.0) -> d
 
 
 # ---- a real server -------------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_server(data_dir: Path) -> tuple[subprocess.Popen[str], str]:
-    """``hexlab serve`` in its own process group; returns the process and the API base URL."""
-    port, lab_port = free_port(), free_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "hexlab.cli", "serve", "--port", str(port), "--lab-port", str(lab_port),
-         "--data-dir", str(data_dir)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    base = f"http://127.0.0.1:{port}{API}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise AssertionError(f"server exited with {proc.returncode}: {proc.stdout.read() if proc.stdout else ''}")
-        try:
-            if httpx.get(f"{base}/health", timeout=1).status_code == 200:
-                return proc, base
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGKILL)
-    raise AssertionError("server did not answer /health within 60 s")
-
-
 @pytest.mark.slow
 def test_real_server_health_simulate_and_clean_sigint(tmp_path: Path) -> None:
-    proc, base = start_server(tmp_path / "data")
+    proc, origin = start_server(tmp_path / "data", capture=True)
+    base = f"{origin}{API}"
     try:
         health = httpx.get(f"{base}/health", timeout=10)
         assert health.status_code == 200 and health.json()["status"] == "ok"

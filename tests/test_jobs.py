@@ -7,9 +7,7 @@ import io
 import itertools
 import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any, Iterator
@@ -24,9 +22,8 @@ from hexlab.scenario import Scenario
 from server.api import create_app
 from server.jobs import JobStore, write_atomic
 from server.settings import Settings
+from tests.servers import API, start_server
 
-API = "/api/v1"
-ROOT = Path(__file__).resolve().parents[1]
 BASE = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
 SPEEDS = [0.05, 0.1, 0.15]
 DUTY = [0.5, 0.75, 0.8]
@@ -155,38 +152,16 @@ def test_shutdown_interrupts_a_running_job(tmp_path: Path) -> None:
 
 
 # ---- a real server killed with SIGKILL ---------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_server(data_dir: Path) -> tuple[subprocess.Popen[str], httpx.Client]:
-    """``hexlab serve`` in its own process group (session); the process and a client on its API."""
-    port, lab_port = free_port(), free_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "hexlab.cli", "serve", "--port", str(port), "--lab-port", str(lab_port),
-         "--data-dir", str(data_dir)],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True, start_new_session=True)
-    client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise AssertionError(f"server exited with {proc.returncode}")
-        try:
-            if client.get(f"{API}/health", timeout=1).status_code == 200:
-                return proc, client
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGKILL)
-    raise AssertionError("server did not answer /health within 60 s")
+def start_client(data_dir: Path) -> tuple[subprocess.Popen[str], httpx.Client]:
+    """A real server on ``data_dir`` and an HTTP client on its origin."""
+    proc, origin = start_server(data_dir)
+    return proc, httpx.Client(base_url=origin, timeout=30)
 
 
 @pytest.mark.slow
 def test_sigkill_then_restart_keeps_finished_work(tmp_path: Path) -> None:
     data = tmp_path / "data"
-    proc, c = start_server(data)
+    proc, c = start_client(data)
     try:
         quick = c.post(f"{API}/jobs", json={"base": BASE, "grid": {"motion.speed": [0.05, 0.1]}}).json()
         assert wait(c, quick["id"])["state"] == "done"
@@ -205,7 +180,7 @@ def test_sigkill_then_restart_keeps_finished_work(tmp_path: Path) -> None:
         c.close()
     assert seen["state"] == "running"
 
-    proc, c = start_server(data)
+    proc, c = start_client(data)
     try:
         again = c.get(f"{API}/jobs/{quick['id']}").json()
         assert again["state"] == "done" and again["progress"]["done"] == 2

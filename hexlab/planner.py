@@ -152,10 +152,10 @@ class TrunkPlan:
         for k, (a, b) in enumerate(zip(clock.starts, clock.ends)):
             sign = 1.0 if k % 2 == 0 else -1.0
             mid = 0.5 * (a + b)
-            for pulse, peak in zip(self.pulses, (m.height_rate_peak, m.roll_rate_peak, m.pitch_rate_peak)):
+            for pulse, peak in zip(self.pulses, (m.height_rate_peak, m.pitch_rate_peak, m.roll_rate_peak)):
                 pulse.add(a, mid, sign * peak)
                 pulse.add(mid, b, -sign * peak)
-        self.eta0 = np.array([m.initial_roll_deg * DEG, m.initial_pitch_deg * DEG, self.yaw0])
+        self.eta0 = np.array([m.initial_pitch_deg * DEG, m.initial_roll_deg * DEG, self.yaw0])
         self.tilt = m.tilt_to_ground and m.kind == "straight"
         self.ground = GroundProfile(self, terrain, neutral_feet, scenario.gait.stroke / scenario.gait.duty_factor,
                                     enabled=m.follow_terrain)
@@ -189,10 +189,10 @@ class TrunkPlan:
         z = self.z0 + zp.integral(t) + g - self.ground.height(0.0)
         z_rate = zp.value(t) + g1 * u
         z_acc = zp.rate(t) + g2 * u * u + g1 * u_dot
-        roll, pitch = self.pulses[1], self.pulses[2]
-        eta = np.stack([self.eta0[0] + roll.integral(t), self.eta0[1] + pitch.integral(t), yaw], axis=-1)
-        eta_rate = np.stack([roll.value(t), pitch.value(t), yaw_rate], axis=-1)
-        eta_acc = np.stack([roll.rate(t), pitch.rate(t), yaw_acc], axis=-1)
+        pitch, roll = self.pulses[1], self.pulses[2]  # α0 about X, β0 about Y
+        eta = np.stack([self.eta0[0] + pitch.integral(t), self.eta0[1] + roll.integral(t), yaw], axis=-1)
+        eta_rate = np.stack([pitch.value(t), roll.value(t), yaw_rate], axis=-1)
+        eta_acc = np.stack([pitch.rate(t), roll.rate(t), yaw_acc], axis=-1)
         if self.tilt:
             # pitch up with the smoothed ground slope along the path: α = atan(g'(s))
             den = 1.0 + g1 * g1

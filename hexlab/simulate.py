@@ -19,9 +19,16 @@ from hexlab.scenario import Scenario
 from hexlab.stability import margins_over_time
 
 
-def simulate(scenario: Scenario, kinematics_only: bool = False) -> Result:
-    """Run ``scenario``; with ``kinematics_only`` skip the inverse dynamics and the QP."""
-    motion = plan(scenario)
+def simulate(scenario: Scenario, kinematics_only: bool = False, motion: MotionPlan | None = None) -> Result:
+    """Run ``scenario``; with ``kinematics_only`` skip the inverse dynamics and the QP.
+
+    ``motion`` is the scenario's plan when the caller already has it (the lab plans first to
+    show the new motion at once); it must be ``plan(scenario)``.
+    """
+    if motion is None:
+        motion = plan(scenario)
+    elif motion.scenario != scenario:
+        raise ValueError("simulate: the motion given was planned for another scenario")
     series = kinematic_series(motion)
     summary: dict[str, Any] = {
         "feasible": True,

@@ -4,8 +4,8 @@
 in the background when a control changes and hands the result to callbacks:
 
 1. a *preview* (the motion plan alone, tens of milliseconds) so the new motion shows at once, then
-2. the *full* run of :func:`hexlab.simulate.simulate` (dynamics when ``hexlab.pipeline`` exists,
-   else kinematics only) for the summary, plots and forces.
+2. the *full* run of :func:`hexlab.simulate.simulate` on that same plan (with dynamics unless
+   the lab was started with ``dynamics=False``) for the summary, plots and forces.
 
 Each stage runs on its own thread per tab and always takes the newest request; a result whose
 request is no longer the newest is dropped. The preview stage is debounced on the leading edge:
@@ -18,7 +18,6 @@ link poses in one vectorised pass, so a playback frame is only indexing.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
 import threading
@@ -56,14 +55,6 @@ LEG_COLORS: NDArray[np.uint8] = np.array(
 LEG_CSS = tuple(f"rgb({r},{g},{b})" for r, g, b in LEG_COLORS.tolist())
 LINK_PARTS = ("coxa", "femur", "tibia", "footpad")
 """The four posed parts of every leg; the footpad uses the tibia's axes at the tip P_i3."""
-
-
-def dynamics_available() -> bool:
-    """Whether the full-dynamics path (``hexlab.pipeline``) is installed."""
-    try:
-        return importlib.util.find_spec("hexlab.pipeline") is not None
-    except (ImportError, ValueError):
-        return False
 
 
 # ---- per-frame arrays --------------------------------------------------------------------------
@@ -298,18 +289,13 @@ def explain(err: Exception) -> LabError:
     return LabError("The run failed", f"{type(err).__name__}: {err}", "failed")
 
 
-def run_full(scenario: Scenario, dynamics: bool | None = None) -> tuple[Result, bool, str]:
-    """``simulate(scenario)`` with dynamics when available; returns (result, dynamics?, note)."""
-    want = dynamics_available() if dynamics is None else dynamics
-    if want:
-        try:
-            return simulate(scenario), True, ""
-        except ModuleNotFoundError as err:
-            if "hexlab.pipeline" not in str(err):
-                raise
-    note = "kinematics only (dynamics not requested)" if dynamics is False else \
-        "kinematics only: the dynamics path (hexlab.pipeline) is not available yet"
-    return simulate(scenario, kinematics_only=True), False, note
+def run_full(scenario: Scenario, dynamics: bool | None = None,
+             motion: MotionPlan | None = None) -> tuple[Result, bool, str]:
+    """``simulate(scenario)``, with dynamics unless ``dynamics`` is False; reuses ``motion`` (the
+    preview's plan) when given. Returns (result, dynamics?, note)."""
+    if dynamics is False:
+        return simulate(scenario, kinematics_only=True, motion=motion), False, "kinematics only (dynamics not requested)"
+    return simulate(scenario, motion=motion), True, ""
 
 
 class RunController:
@@ -414,7 +400,7 @@ class RunController:
         gen, scenario = item
         if not self._is_current(gen):
             return
-        dyn = dynamics_available() if self.dynamics is None else self.dynamics
+        dyn = self.dynamics is not False
         cached = self.cache.get(scenario, dyn)
         try:
             if cached is not None:
@@ -436,7 +422,7 @@ class RunController:
         if not self._is_current(gen):
             return
         try:
-            result, dyn, note = run_full(scenario, self.dynamics)
+            result, dyn, note = run_full(scenario, self.dynamics, view.plan)
         except Exception as err:  # noqa: BLE001
             if not isinstance(err, (ValueError, KeyError)):
                 log.exception("simulation failed")

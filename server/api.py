@@ -363,10 +363,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except UnreachableFootError as err:
             raise _unprocessable([{"loc": ["body"], "msg": str(err), "type": "unreachable_foot",
                                    "ctx": {"leg": err.leg, "time": err.time}}]) from None
-        except ImportError as err:
-            log.warning("dynamics unavailable: %s", err)
-            raise HTTPException(503, detail=f"full dynamics are not available in this build ({err}); "
-                                            "retry with ?kinematics_only=true") from None
         except ValueError as err:  # the engine rejects an inconsistent input
             log.warning("scenario rejected by the engine: %s", err, exc_info=True)
             raise _unprocessable([{"loc": ["body"], "msg": f"the scenario cannot be simulated: {err}",

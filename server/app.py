@@ -36,11 +36,9 @@ def _client_host(host: str) -> str:
 
 
 def _start_lab(host: str, lab_port: int, api_url: str) -> tuple[Any, str]:
-    """Start the live lab if :mod:`server.lab` is available; ``(handle or None, what to print)``."""
-    try:
-        from server.lab import start_lab
-    except ImportError as err:
-        return None, f"not available ({err})"
+    """Start the live lab; ``(handle or None, what to print)``."""
+    from server.lab import start_lab
+
     try:
         handle = start_lab(host, lab_port, api_url=api_url)
     except Exception as err:  # the REST API is still useful without the lab

@@ -347,12 +347,8 @@ def _item_dict(row: sqlite3.Row) -> dict[str, Any]:
 def _init_worker() -> None:
     """Worker start-up: leave Ctrl-C to the server (it stops the pool), load the engine once."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import hexlab.pipeline  # noqa: F401
     import hexlab.simulate  # noqa: F401
-
-    try:
-        import hexlab.pipeline  # noqa: F401
-    except ImportError:
-        pass
 
 
 def run_item(scenario_json: str, kinematics_only: bool, path: str) -> dict[str, Any]:
@@ -369,8 +365,6 @@ def run_item(scenario_json: str, kinematics_only: bool, path: str) -> dict[str, 
         result = simulate(scenario, kinematics_only=kinematics_only)
     except UnreachableFootError as err:
         return {"error": str(err)}
-    except ImportError as err:
-        return {"error": f"full dynamics are not available in this build ({err}); use kinematics_only"}
     except ValueError as err:
         return {"error": f"the scenario cannot be simulated: {err}"}
     write_atomic(Path(path), result.to_parquet())

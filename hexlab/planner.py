@@ -129,8 +129,7 @@ def time_grid(scenario: Scenario, t_end: float) -> FloatArray:
 class TrunkPlan:
     """The trunk's path in G, evaluable at any time: ramps, per-cycle pulses, turning, terrain."""
 
-    def __init__(self, scenario: Scenario, robot: Robot, terrain: Terrain, clock: CycleClock,
-                 neutral_feet: FloatArray) -> None:
+    def __init__(self, scenario: Scenario, terrain: Terrain, clock: CycleClock, neutral_feet: FloatArray) -> None:
         m = scenario.motion
         self.kind = m.kind
         self.t_end = float(clock.ends[-1])
@@ -296,7 +295,7 @@ def plan(scenario: Scenario) -> MotionPlan:
     clock = cycle_clock(scenario)
     gait = Gait.wave(scenario.gait.duty_factor, clock, scenario.gait.phase_offsets)
     neutral = neutral_feet(scenario, robot)
-    trunk = TrunkPlan(scenario, robot, terrain, clock, neutral)
+    trunk = TrunkPlan(scenario, terrain, clock, neutral)
     t = time_grid(scenario, float(clock.ends[-1]))
     state = trunk.evaluate(t)
     warnings: list[str] = []

@@ -10,7 +10,6 @@ from hexlab import presets
 from hexlab.contact import friction_pyramid
 from hexlab.distribution import FootConstraints, distribute
 from hexlab.dynamics import InverseDynamics, force_to_generalized
-from hexlab.frames import bryant
 from hexlab.kinematics import inverse_kinematics
 from hexlab.model import RobotModel
 from hexlab.planner import neutral_feet

@@ -120,6 +120,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     torques = np.zeros((n, 6, 3))
     feasible = np.ones(n, dtype=bool)
     com, centroidal = np.zeros((n, 3)), np.zeros((n, 6))
+    affine_v, affine_u = np.zeros((n, 6, 3)), np.zeros((n, 6, 3, 3))
     problems: Counter[str] = Counter()
     first_problem: dict[str, float] = {}
     base_residual = np.zeros(n)
@@ -127,6 +128,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     for k in range(n):
         stance = motion.contact[k]
         step = dyn.step(q[k], v[k], a[k], gammas[k])
+        affine_v[k], affine_u[k] = step.V, step.U
         feet = FootConstraints(pyramids=pyramids[k], slip_rows=None if slip_rows is None else slip_rows[k])
         dist = distribute(step, stance, feet, limit, scenario.dynamics.solver)
         forces[k], torques[k] = dist.forces, dist.torques
@@ -146,7 +148,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
         com[k], centroidal[k] = step.com, step.centroidal  # momenta about the COM (pinocchio)
 
     if scenario.dynamics.impact == "superpose":
-        _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, dyn, q, v, a, gammas)
+        _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, affine_v, affine_u)
 
     tau = torques.reshape(n, 18)
     qd = motion.qd.reshape(n, 18)
@@ -211,13 +213,13 @@ def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
 
 
 def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, delta: FloatArray,
-                       s_hat: FloatArray, world: FloatArray, forces: FloatArray, torques: FloatArray, dyn: InverseDynamics,
-                       q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> None:
+                       s_hat: FloatArray, world: FloatArray, forces: FloatArray, torques: FloatArray,
+                       affine_v: FloatArray, affine_u: FloatArray) -> None:
     """Add the compliant touchdown impact (B4.21, B4.35) on top of the distribution (spec §13 A6).
 
     At a touchdown sample the penetration is p and its rate the descent speed of the last swing
     samples along the terrain normal, capped at :data:`IMPACT_SPEED_CAP`; the landing leg's
-    torques are recomputed with the total force.
+    torques are recomputed with the total force from the step's affine map τ = V + U·F.
     """
     contact = motion.contact
     feet_g = motion.feet @ world
@@ -228,5 +230,4 @@ def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: Flo
             chi = footpad_geometry(delta[k, leg], params).chi
             direction = impact_direction(chi, s_hat[k, leg], normal_g=normals_g[k, leg])
             forces[k, leg] += world @ touchdown_impact(speed, params, chi, direction)
-            step = dyn.step(q[k], v[k], a[k], gammas[k])
-            torques[k, leg] = step.V[leg] + step.U[leg] @ forces[k, leg]
+            torques[k, leg] = affine_v[k, leg] + affine_u[k, leg] @ forces[k, leg]

@@ -175,3 +175,19 @@ def test_fast_slip_uses_sliding_friction_or_says_why_not() -> None:
     if not ok.all():  # three feet sliding the same way cannot balance: the run says so
         assert any(w.startswith("slip: leg") for w in fast.summary["warnings"])
     np.testing.assert_allclose(forces.sum(axis=1)[:, 2].mean(), 65.727, rtol=0.01)
+
+
+def test_superposed_touchdown_impact_spikes_only_the_landing_leg() -> None:
+    """Spec §13 A6 'superpose': F = F̄_QP + mF at touchdown samples, on the landing foot alone."""
+    scenario = presets.load("tripod-flat").with_overrides({"gait.cycles": 1})
+    off = simulate(scenario)
+    on = simulate(scenario.with_overrides({"dynamics.impact": "superpose"}))
+    contact = off.extras["plan"].contact
+    landing = np.zeros_like(contact)
+    landing[2:] = contact[2:] & ~contact[1:-1]
+    extra = on.extras["forces"] - off.extras["forces"]
+    assert landing.any()
+    assert np.all(extra[landing][:, 2] > 1.0)  # the impact pushes up on every landing foot
+    np.testing.assert_allclose(extra[~landing], 0.0, atol=1e-12)  # and nowhere else
+    tau_extra = on.extras["torques"] - off.extras["torques"]
+    np.testing.assert_allclose(tau_extra[~landing], 0.0, atol=1e-12)

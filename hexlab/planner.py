@@ -205,6 +205,17 @@ class TrunkPlan:
             eta=eta, eta_rate=eta_rate, eta_accel=eta_acc,
         )
 
+    def advance(self, point: FloatArray, distance: float) -> FloatArray:
+        """``point`` (G) carried along with the body over ``distance`` (m) of its path: shifted
+        along the motion, or rotated about the turning centre by ``distance``/ρ0."""
+        out = np.array(point, dtype=float)
+        if self.kind == "turning":
+            turn = rot_z(self.turn_sign * distance / self.radius)[:2, :2]
+            out[:2] = self.centre + turn @ (out[:2] - self.centre)
+        else:
+            out[:2] += distance * self.direction
+        return out
+
     def ground_pose(self, t: float) -> tuple[FloatArray, float]:
         """P0's ground position (2,) and yaw at one time ``t`` (clamped to the run)."""
         s = self.speed.integral(np.array([min(max(t, 0.0), self.t_end)]))
@@ -359,8 +370,14 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         """Time of the middle of a support phase that starts at ``phase_start`` (clamped to the run)."""
         return float(clock.time(np.clip(phase_start + gait.duty_factor / 2.0, 0.0, clock.cycles)))
 
+    stride_rule = g.foothold_rule == "stride"
     first_lift = clock.phase(swings[0][0]) if swings else clock.cycles
-    hold = foothold(mid_support(float(first_lift) - gait.duty_factor), None, 0)
+    if stride_rule:  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t = 0
+        elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
+        hold = trunk.advance(foothold(0.0, None, 0), g.stroke * (0.5 - elapsed))
+        hold[2] = foothold(0.0, None, 0)[2] if method1 else float(terrain.height(hold[0], hold[1]))
+    else:
+        hold = foothold(mid_support(float(first_lift) - gait.duty_factor), None, 0)
     support_start = 0.0
     boundaries = [*swings, (float(t[-1]), float(t[-1]))]
     for index, (lift, land) in enumerate(boundaries):
@@ -368,7 +385,14 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         if index == len(swings):
             break
         lift_point = hold + _slip_offset(lift, support_start, lift, sl.speed, sl.angle_deg * DEG, sl.ramp_fraction)
-        landing = foothold(mid_support(float(clock.phase(land))), lift_point[2], index)
+        if stride_rule:
+            landing = trunk.advance(lift_point, g.stroke / g.duty_factor)
+            if method1:
+                landing[2] = lift_point[2] + scenario.terrain.landing_heights[leg][index]
+            else:
+                landing[2] = float(terrain.height(landing[0], landing[1]))
+        else:
+            landing = foothold(mid_support(float(clock.phase(land))), lift_point[2], index)
         if method1:
             rise = max(scenario.terrain.swing_heights[leg][index] if scenario.terrain.swing_heights else g.swing_height,
                        landing[2] - lift_point[2], 0.0)

@@ -38,7 +38,7 @@ def test_book_distances_are_n_strides(plans: dict[str, MotionPlan]) -> None:
 def test_book_332_leg3_ranges(plans: dict[str, MotionPlan]) -> None:
     """Book Fig. 3.17: β32 ∈ (−22.5°, −7.5°) and β33 ∈ (−87.5°, −45°) for leg 3.
 
-    Three of the four range ends agree within 5°. The extended end of β33 reaches −55.8° against
+    Three of the four range ends agree within 5°. The extended end of β33 reaches −55.2° against
     the book's −45° (docs/physics.md, "Book case 3.3.2 joint ranges"): our leg stroke is the
     stride the timing implies, and the book's plot suggests a longer radial travel.
     """
@@ -47,6 +47,25 @@ def test_book_332_leg3_ranges(plans: dict[str, MotionPlan]) -> None:
     assert abs(q[:, 2].min() - (-87.5)) <= 5.0
     assert abs(q[:, 2].max() - (-45.0)) <= 11.0
     assert np.ptp(q[:, 0]) < 2.0  # θ31 nearly constant: the leg plane contains the crab direction
+
+
+def test_book_stride_rule_reproduces_the_initial_coxa_angles(plans: dict[str, MotionPlan]) -> None:
+    """Case 3.3.1 lists θ_i1 = ±20° at t = 0; with the book's foothold rule (each foot s0(1/2 − e)
+    ahead of neutral by its phase, spec §6.5) the IK gives (−20, −20, +20, +20, −20, −20)°."""
+    theta = plans["book-3.3.1"].q[0, :, 0] / DEG
+    np.testing.assert_allclose(theta, [-20, -20, 20, 20, -20, -20], atol=1.0)
+    np.testing.assert_allclose(plans["book-3.3.2"].q[0, :, 0] / DEG, 20.0, atol=1e-6)  # 90° − θc, all legs
+
+
+def test_book_stride_rule_swings_one_stride_along_the_motion(plans: dict[str, MotionPlan]) -> None:
+    motion = plans["book-3.3.1"]
+    for leg in range(6):
+        down = motion.contact[:, leg]
+        lifts = np.flatnonzero(down[:-1] & ~down[1:])
+        lands = np.flatnonzero(~down[:-1] & down[1:]) + 1
+        for a, b in zip(lifts, lands[lands > lifts[0]]):
+            step = motion.feet[b, leg] - motion.feet[a, leg]
+            np.testing.assert_allclose(step[:2], [0.0, 0.30], atol=1e-9)  # S = s0/DF along +Y
 
 
 def test_stance_feet_stay_put_and_swing_feet_clear_the_ground(plans: dict[str, MotionPlan]) -> None:

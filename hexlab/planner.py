@@ -366,18 +366,28 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
             z = float(terrain.height(point[0], point[1]))
         return np.array([point[0], point[1], z])
 
-    def mid_support(phase_start: float) -> float:
-        """Time of the middle of a support phase that starts at ``phase_start`` (clamped to the run)."""
-        return float(clock.time(np.clip(phase_start + gait.duty_factor / 2.0, 0.0, clock.cycles)))
+    def mid_support(start: float, end: float) -> float:
+        """Time at which a support phase spanning global phases [start, end] is half done.
 
+        A full support (DF long, or longer where a swing window was dropped) is centred; one cut
+        short by the start or the end of the run is centred where its full length would be,
+        clamped to the run (the body rests before t0 and after t3)."""
+        if end - start >= gait.duty_factor - 1e-9:
+            mid = 0.5 * (start + end)
+        elif start <= 0.0:
+            mid = end - gait.duty_factor / 2.0
+        else:
+            mid = start + gait.duty_factor / 2.0
+        return float(clock.time(np.clip(mid, 0.0, clock.cycles)))
+
+    lift_phases = [float(clock.phase(lift)) for lift, _ in swings] + [float(clock.cycles)]
     stride_rule = g.foothold_rule == "stride"
-    first_lift = clock.phase(swings[0][0]) if swings else clock.cycles
     if stride_rule:  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t = 0
         elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
         hold = trunk.advance(foothold(0.0, None, 0), g.stroke * (0.5 - elapsed))
         hold[2] = foothold(0.0, None, 0)[2] if method1 else float(terrain.height(hold[0], hold[1]))
     else:
-        hold = foothold(mid_support(float(first_lift) - gait.duty_factor), None, 0)
+        hold = foothold(mid_support(0.0, lift_phases[0]), None, 0)
     support_start = 0.0
     boundaries = [*swings, (float(t[-1]), float(t[-1]))]
     for index, (lift, land) in enumerate(boundaries):
@@ -392,7 +402,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
             else:
                 landing[2] = float(terrain.height(landing[0], landing[1]))
         else:
-            landing = foothold(mid_support(float(clock.phase(land))), lift_point[2], index)
+            landing = foothold(mid_support(float(clock.phase(land)), lift_phases[index + 1]), lift_point[2], index)
         if method1:
             rise = max(scenario.terrain.swing_heights[leg][index] if scenario.terrain.swing_heights else g.swing_height,
                        landing[2] - lift_point[2], 0.0)

@@ -21,6 +21,7 @@ from server.lab_run import LEG_COLORS, LINK_PARTS, RunView
 
 TERRAIN_COLOR = (178, 166, 142)
 GRID_COLOR = (120, 112, 96)
+FOOTHOLD_COLOR = (176, 150, 112)
 TRUNK_COLOR = (58, 66, 82)
 PAYLOAD_COLOR = (226, 150, 52)
 LINK_COLOR = (214, 218, 224)
@@ -70,6 +71,7 @@ class LabScene:
         self.terrain: viser.MeshHandle | None = None
         self.grid_lines: viser.LineSegmentsHandle | None = None
         self.trajectories: viser.LineSegmentsHandle | None = None
+        self.footholds: viser.MeshHandle | None = None
 
         scene.set_up_direction("+z")
         scene.configure_default_lights(enabled=True, cast_shadow=self.display.shadows)
@@ -137,6 +139,7 @@ class LabScene:
         self._update_terrain(view)
         if old is None or old.plan is not view.plan:
             self._update_trajectories(view)
+            self._update_footholds(view)
         self._frame = -1
 
     def _update_terrain(self, view: RunView) -> None:
@@ -157,6 +160,27 @@ class LabScene:
             visible=self.display.grid)
         zmin = float(np.min(mesh.vertices[:, 2]))
         self.floor.position = (0.0, 0.0, zmin - 0.005)
+
+    def _update_footholds(self, view: RunView) -> None:
+        """Method I gives the ground only at the footholds (book §3.2.4): show each one as a pad
+        standing on the terrain plane, so the feet visibly land on the uneven ground."""
+        if view.scenario.terrain.landing_heights is None:
+            if self.footholds is not None:
+                self.footholds.remove()
+                self.footholds = None
+            return
+        world = view.plan.terrain.orientation
+        starts = view.contact & ~np.roll(view.contact, 1, axis=0)
+        starts[0] = view.contact[0]
+        points = view.feet[starts] @ world  # each support's foothold, in G
+        pads = [trimesh.creation.box(extents=(0.05, 0.05, max(z, 0.0) + 0.004),
+                                     transform=trimesh.transformations.translation_matrix((x, y, max(z, 0.0) / 2 - 0.002)))
+                for x, y, z in points]
+        mesh = trimesh.util.concatenate(pads)
+        vertices = np.asarray(mesh.vertices) @ world.T
+        self.footholds = self.scene.add_mesh_simple(
+            "/terrain/footholds", vertices.astype(np.float32), np.asarray(mesh.faces, np.uint32),
+            color=FOOTHOLD_COLOR, flat_shading=True, cast_shadow=False, receive_shadow=True)
 
     def _update_trajectories(self, view: RunView) -> None:
         step = max(1, view.n // 400)

@@ -131,6 +131,24 @@ def test_a_control_change_from_the_tab_produces_a_new_run(lab) -> None:
         probe.close()
 
 
+def test_method_one_footholds_are_shown_as_pads(lab) -> None:
+    """Book case 3.3.1 gives its ground only at the footholds: the scene shows them as pads."""
+    probe, sessions = _probe(lab, 1)
+    try:
+        mark = len(probe.windows)
+        sessions[-1].load_preset("book-3.3.1")
+        pads = probe.wait_for(lambda m: m.get("type") == "MeshMessage" and m.get("name") == "/terrain/footholds",
+                              timeout=20, since=mark)
+        assert pads is not None
+        mark = len(probe.windows)
+        sessions[-1].load_preset("tripod-flat")  # a height-field terrain: the pads go again
+        gone = probe.wait_for(lambda m: m.get("type") == "RemoveSceneNodeMessage"
+                              and m.get("name") == "/terrain/footholds", timeout=20, since=mark)
+        assert gone is not None
+    finally:
+        probe.close()
+
+
 def test_two_tabs_hold_their_own_scenarios(lab) -> None:
     first, _ = _probe(lab, 1)
     second, _ = _probe(lab, 2)

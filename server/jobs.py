@@ -127,15 +127,11 @@ class JobStore:
 
     def _recover(self) -> list[str]:
         """Mark jobs left queued/running by a previous process as interrupted; their ids."""
-        now = time.time()
-        with self._tx() as db:
-            rows = db.execute("SELECT id FROM jobs WHERE state IN ('queued', 'running')").fetchall()
-            for row in rows:
-                self._interrupt(db, row["id"], now)
-        for row in rows:  # half-written item files of workers that died with the previous process
-            for tmp in (self.jobs_dir / row["id"]).glob(".*.tmp"):
+        ids = self.interrupt_active()
+        for job_id in ids:  # half-written item files of workers that died with the previous process
+            for tmp in (self.jobs_dir / job_id).glob(".*.tmp"):
                 tmp.unlink(missing_ok=True)
-        return [r["id"] for r in rows]
+        return ids
 
     def _interrupt(self, db: sqlite3.Connection, job_id: str, now: float) -> None:
         db.execute("UPDATE items SET state = 'interrupted' WHERE job_id = ? AND state IN ('queued', 'running')",

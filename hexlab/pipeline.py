@@ -29,7 +29,7 @@ from hexlab.contact import (
 )
 from hexlab.distribution import FootConstraints, distribute
 from hexlab.dynamics import InverseDynamics
-from hexlab.energy import apply_rule, joint_power, summarise_energy
+from hexlab.energy import summarise_energy, total_power
 from hexlab.frames import matrix_to_quaternion
 from hexlab.kinematics import leg_chain
 from hexlab.model import RobotModel, build_model
@@ -154,7 +154,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     qd = motion.qd.reshape(n, 18)
     rule = scenario.dynamics.regeneration
     energy = summarise_energy(motion.t, tau, qd, robot.mass, motion.distance, motion.cycle_ends, rule, GRAVITY)
-    power = apply_rule(joint_power(tau, qd), rule).sum(axis=1)
+    power = total_power(tau, qd, rule)
 
     series: dict[str, FloatArray] = {}
     series.update(zip(leg_columns("f"), forces.reshape(n, 18).T))

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hexlab.frames import matrix_to_quaternion
+from hexlab.pipeline import dynamics_series
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result, joint_columns, json_safe, leg_columns
 from hexlab.scenario import Scenario
@@ -43,8 +44,6 @@ def simulate(scenario: Scenario, kinematics_only: bool = False, motion: MotionPl
     if kinematics_only:
         series.update(margins_over_time(motion.com, motion.feet, motion.contact))
     else:
-        from hexlab.pipeline import dynamics_series
-
         dyn_series, dyn_summary, dyn_extras = dynamics_series(motion)
         series.update(dyn_series)
         summary["warnings"] += dyn_summary.pop("warnings")

@@ -310,6 +310,11 @@ def plan(scenario: Scenario) -> MotionPlan:
     t = time_grid(scenario, float(clock.ends[-1]))
     state = trunk.evaluate(t)
     warnings: list[str] = []
+    if scenario.gait.foothold_rule == "stroke":
+        drift = scenario.gait.stroke * (1.0 / scenario.gait.duty_factor - 1.0)
+        warnings.append(f"gait.foothold_rule = stroke: each swing covers s0 = {scenario.gait.stroke:.4f} m while the "
+                        f"body moves S = {scenario.gait.stroke / scenario.gait.duty_factor:.4f} m per cycle, so "
+                        f"the feet fall behind the body by {drift * 1000:.1f} mm per cycle")
     paths = [_plan_foot(scenario, terrain, gait, trunk, neutral[i], i, t, warnings) for i in range(6)]
     feet = np.stack([p.p for p in paths], axis=1)
     feet_v = np.stack([p.v for p in paths], axis=1)
@@ -381,10 +386,16 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         return float(clock.time(np.clip(mid, 0.0, clock.cycles)))
 
     lift_phases = [float(clock.phase(lift)) for lift, _ in swings] + [float(clock.cycles)]
-    stride_rule = g.foothold_rule == "stride"
-    if stride_rule:  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t = 0
-        elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
-        hold = trunk.advance(foothold(0.0, None, 0), g.stroke * (0.5 - elapsed))
+    fixed_swing = g.foothold_rule != "neutral"
+    stride = g.stroke / g.duty_factor
+    swing_length = stride if g.foothold_rule == "stride" else g.stroke
+    if fixed_swing:
+        if g.foothold_rule == "stride":  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t0
+            elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
+            lead = g.stroke * (0.5 - elapsed)
+        else:  # stroke: every foot falls behind by S − s0 per swing; centre that drift on neutral
+            lead = 0.5 * len(swings) * (stride - swing_length)
+        hold = trunk.advance(foothold(0.0, None, 0), lead)
         hold[2] = foothold(0.0, None, 0)[2] if method1 else float(terrain.height(hold[0], hold[1]))
     else:
         hold = foothold(mid_support(0.0, lift_phases[0]), None, 0)
@@ -395,8 +406,8 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         if index == len(swings):
             break
         lift_point = hold + _slip_offset(lift, support_start, lift, sl.speed, sl.angle_deg * DEG, sl.ramp_fraction)
-        if stride_rule:
-            landing = trunk.advance(lift_point, g.stroke / g.duty_factor)
+        if fixed_swing:
+            landing = trunk.advance(lift_point, swing_length)
             if method1:
                 landing[2] = lift_point[2] + scenario.terrain.landing_heights[leg][index]
             else:

@@ -110,9 +110,11 @@ class GaitSection(Section):
     swing_height: float = Field(0.03, ge=0.0, le=0.12, description="H_min: lift above the highest ground on the swing path (m), unless Method I gives it")
     clearance: float = Field(0.002, ge=0.0, le=0.05, description="Δh: extra clearance at the swing apex (m)")
     swing_rise_fraction: float = Field(0.25, ge=0.05, le=0.45, description="κ: fraction of the swing spent rising (and descending)")
-    foothold_rule: Literal["neutral", "stride"] = Field(
+    foothold_rule: Literal["neutral", "stride", "stroke"] = Field(
         "neutral", description="neutral: each support centred on the foot's neutral place; stride: the book's rule, "
-        "footholds from the initial stance at t = 0, each swing one stride S along the motion")
+        "footholds from the initial stance at t = 0, each swing one stride S along the motion; stroke: the book's "
+        "printed crab rule, each swing one body stroke s0, so the feet fall behind by S − s0 per cycle (the drift "
+        "is centred on the neutral stance)")
     phase_offsets: list[float] | None = Field(
         None, min_length=6, max_length=6, description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave gait")
 

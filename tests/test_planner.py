@@ -38,15 +38,34 @@ def test_book_distances_are_n_strides(plans: dict[str, MotionPlan]) -> None:
 def test_book_332_leg3_ranges(plans: dict[str, MotionPlan]) -> None:
     """Book Fig. 3.17: β32 ∈ (−22.5°, −7.5°) and β33 ∈ (−87.5°, −45°) for leg 3.
 
-    Three of the four range ends agree within 5°. The extended end of β33 reaches −55.2° against
-    the book's −45° (docs/physics.md, "Book case 3.3.2 joint ranges"): our leg stroke is the
-    stride the timing implies, and the book's plot suggests a longer radial travel.
+    The preset uses the book's printed crab rule (each swing one body stroke s0); spec §9.2 asks
+    for about ±5° on the range ends. The no-drift stride rule gives a β33 span of only ≈ 31°
+    against the book's 42.5° (docs/physics.md, "Book case 3.3.2 joint ranges").
     """
     q = plans["book-3.3.2"].q[:, 2] / DEG
-    assert abs(q[:, 1].min() - (-22.5)) <= 5.0 and abs(q[:, 1].max() - (-7.5)) <= 5.0
-    assert abs(q[:, 2].min() - (-87.5)) <= 5.0
-    assert abs(q[:, 2].max() - (-45.0)) <= 11.0
+    np.testing.assert_allclose([q[:, 1].min(), q[:, 1].max()], [-22.5, -7.5], atol=5.0)
+    np.testing.assert_allclose([q[:, 2].min(), q[:, 2].max()], [-87.5, -45.0], atol=5.0)
     assert np.ptp(q[:, 0]) < 2.0  # θ31 nearly constant: the leg plane contains the crab direction
+
+
+def test_book_crab_rule_swings_one_stroke_and_the_feet_fall_behind(plans: dict[str, MotionPlan]) -> None:
+    """``foothold_rule = "stroke"``: every swing covers s0 along the crab axis while the body moves
+    S = s0/DF per cycle, so each foot ends the run n·(S − s0) further behind its neutral place than
+    it started, the drift centred on neutral; the run says so in its warnings."""
+    motion = plans["book-3.3.2"]
+    s0, stride = 0.028733, 0.028733 / 0.75
+    crab = np.array([np.sin(70 * DEG), np.cos(70 * DEG)])
+    feet_g = motion.feet @ motion.terrain.orientation
+    base_g = motion.base_position @ motion.terrain.orientation
+    for leg in range(6):
+        down = motion.contact[:, leg]
+        lifts = np.flatnonzero(down[:-1] & ~down[1:])
+        lands = np.flatnonzero(~down[:-1] & down[1:]) + 1
+        for a, b in zip(lifts, lands[lands > lifts[0]]):
+            np.testing.assert_allclose(feet_g[b, leg, :2] - feet_g[a, leg, :2], s0 * crab, atol=1e-9)
+        lead = (feet_g[[0, -1], leg, :2] - base_g[[0, -1], :2]) @ crab
+        np.testing.assert_allclose(lead[0] - lead[1], len(lifts) * (stride - s0), atol=1e-9)
+    assert any("9.6 mm per cycle" in w for w in motion.warnings)
 
 
 def test_book_stride_rule_reproduces_the_initial_coxa_angles(plans: dict[str, MotionPlan]) -> None:

@@ -140,7 +140,7 @@ class TrunkPlan:
         self.start = np.array([m.start_x, m.start_y])
         heading = rot_z(self.yaw0)[:2, :2]
         if m.kind == "crab":
-            self.direction = heading @ np.array([math.sin(m.crab_angle_deg * DEG), math.cos(m.crab_angle_deg * DEG)])
+            self.direction = heading @ np.array([math.sin(m.crab_direction_deg * DEG), math.cos(m.crab_direction_deg * DEG)])
         else:
             self.direction = heading @ np.array([0.0, 1.0])
         self.turn_sign = 1.0 if m.turn_direction == "left" else -1.0

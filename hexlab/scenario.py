@@ -125,6 +125,9 @@ class MotionSection(Section):
     kind: Literal["straight", "crab", "turning"] = Field("straight", description="motion type")
     speed: float = Field(0.1, ge=0.005, le=0.4, description="cruise speed of P0 along the motion (m/s)")
     crab_angle_deg: float = Field(70.0, ge=20.0, le=90.0, description="crab: direction of motion from +Y toward +X (deg)")
+    crab_relation: Literal["cot", "tan"] = Field(
+        "cot", description="crab: ẏ = ẋ·cot θc (the case studies; the motion at θc from +Y) or ẋ·tan θc (Eq. 3.66 "
+        "as printed; the motion at 90° − θc from +Y)")
     turn_radius: float = Field(1.5, ge=0.4, le=20.0, description="turning: radius of P0's circle (m)")
     turn_direction: Literal["left", "right"] = Field("left", description="turning: centre on the left (CCW) or right")
     ramp_time: float = Field(0.8, ge=0.05, le=5.0, description="Δt: acceleration and deceleration ramp (s)")
@@ -138,6 +141,11 @@ class MotionSection(Section):
     start_y: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, y in G (m)")
     follow_terrain: bool = Field(True, description="keep the body height above the ground under the feet (smoothed)")
     tilt_to_ground: bool = Field(False, description="pitch the body with the smoothed ground (stairs, slopes of a height field)")
+
+    @property
+    def crab_direction_deg(self) -> float:
+        """Direction of crab motion from +Y toward +X (deg), after ``crab_relation``."""
+        return self.crab_angle_deg if self.crab_relation == "cot" else 90.0 - self.crab_angle_deg
 
 
 class StanceSection(Section):

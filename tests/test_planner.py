@@ -157,6 +157,17 @@ def test_crab_moves_at_the_crab_angle(plans: dict[str, MotionPlan]) -> None:
     assert np.degrees(np.arctan2(travel[0], travel[1])) == pytest.approx(70.0, abs=1e-6)
 
 
+def test_crab_tan_relation_is_the_complementary_direction() -> None:
+    """Eq. 3.66 as printed (ẏ = ẋ·tan θc) moves at 90° − θc from +Y; the neutral coxa angle stays
+    the book's 90° − θc, so the leg planes now stand across the motion."""
+    scenario = presets.load("bank-crab").with_overrides({"motion.crab_relation": "tan"})
+    motion = plan(scenario)
+    travel = (motion.base_position[-1] - motion.base_position[0]) @ motion.terrain.orientation
+    assert np.degrees(np.arctan2(travel[0], travel[1])) == pytest.approx(20.0, abs=1e-6)
+    travel_body = motion.feet[-1] - motion.feet[0]
+    assert np.all(np.abs(travel_body[:, 0]) < np.abs(travel_body[:, 1]))  # the feet advance mostly along +Y
+
+
 def test_turning_follows_its_radius(plans: dict[str, MotionPlan]) -> None:
     motion = plans["turning-left"]
     centre = np.array([-1.5, 0.0])  # left of the start, heading +Y

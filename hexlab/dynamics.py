@@ -26,12 +26,13 @@ FloatArray = NDArray[np.float64]
 
 
 def force_to_generalized(jacobian: FloatArray, gamma: FloatArray) -> FloatArray:
-    """Map a foot force F (3,) to generalized forces: ``K = J_vᵀ + J_ωᵀ·Γ`` (nv, 3).
+    """Map a foot force F (3,) to generalized forces: ``K = J_vᵀ + J_ωᵀ·Γ`` (..., nv, 3).
 
-    ``jacobian`` is the 6×nv frame Jacobian of the foot in LOCAL_WORLD_ALIGNED (rows linear,
-    angular); ``gamma`` the 3×3 contact-moment map with T = Γ·F (N·m per N).
+    ``jacobian`` is the (..., 6, nv) frame Jacobian of the foot in LOCAL_WORLD_ALIGNED (rows
+    linear, angular); ``gamma`` the (..., 3, 3) contact-moment map with T = Γ·F (N·m per N).
+    Leading axes (several feet) broadcast.
     """
-    return jacobian[:3].T + jacobian[3:].T @ gamma
+    return np.swapaxes(jacobian[..., :3, :], -1, -2) + np.swapaxes(jacobian[..., 3:, :], -1, -2) @ gamma
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,7 @@ class InverseDynamics:
         self.model = robot_model.model
         self.data = self.model.createData()
         self.joint_rows = robot_model.v_index  # (6, 3)
+        self._legs = np.arange(6)[:, None]
 
     def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
         """Affine torque map at configuration ``q``, velocity ``v``, acceleration ``a`` (pinocchio
@@ -69,15 +71,11 @@ class InverseDynamics:
         rnea = pin.rnea(model, data, q, v, a).copy()
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        U = np.empty((6, 3, 3))
-        A_base = np.empty((6, 6, 3))
-        for i, frame in enumerate(self.rm.foot_frames):
-            jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            k = force_to_generalized(jac, gammas[i])
-            A_base[i] = k[:6]
-            U[i] = -k[self.joint_rows[i]]
+        jacobians = np.stack([pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+                              for frame in self.rm.foot_frames])
+        k = force_to_generalized(jacobians, gammas)  # (6, nv, 3)
         pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
         return AffineTorques(
-            V=rnea[self.joint_rows], U=U, A_base=A_base, b_base=rnea[:6],
+            V=rnea[self.joint_rows], U=-k[self._legs, self.joint_rows], A_base=k[:, :6], b_base=rnea[:6],
             com=data.com[0].copy(), centroidal=data.hg.vector.copy(), centroidal_rate=data.dhg.vector.copy(),
         )

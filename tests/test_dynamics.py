@@ -141,6 +141,11 @@ def test_book_332_bank_is_friction_infeasible_until_mu_is_raised() -> None:
     assert any("friction" in w for w in low.summary["warnings"])
     high = simulate(presets.load("book-3.3.2").with_overrides({"gait.cycles": 1, "terrain.mu": 0.9}))
     assert high.summary["feasible"] is True
+    # book Fig. 4.12-4.13: ΣF_z = 65.7 N; the front legs (1, 2) carry more than the rear (5, 6)
+    assert high.summary["sum_fz_N"]["mean"] == pytest.approx(65.73, rel=5e-3)
+    fz = np.stack([high.series[f"f{i}_z"] for i in range(1, 7)], axis=1)
+    mean_support = np.array([fz[fz[:, i] > 0, i].mean() for i in range(6)])
+    assert mean_support[:2].sum() > mean_support[4:].sum()
 
 
 def _summary(name: str, overrides: dict[str, object]) -> dict[str, float]:

@@ -71,6 +71,23 @@ class Link(_Frozen):
         """Proximal joint → distal point, right-leg link frame, m."""
         return np.array([self.length, self.offset, 0.0])
 
+    def stretched(self, length: float) -> dict[str, object]:
+        """This link's data stretched along its x axis to ``length`` m (validate it with ``Link``).
+
+        The link is taken as a body stretched by s = length / l in x at the same density: the mass
+        and the COM's x distance from the distal point scale with s, and about the COM the second
+        moments ∫x²dm scale with s³, ∫y²dm and ∫z²dm with s, the products ∫xy dm and ∫zx dm with
+        s² and ∫yz dm with s.
+        """
+        s = length / self.length
+        jxx, jyy, jzz, jxy, jyz, jzx = self.inertia
+        xx = s**3 * (jyy + jzz - jxx) / 2.0
+        yy = s * (jxx + jzz - jyy) / 2.0
+        zz = s * (jxx + jyy - jzz) / 2.0
+        cx, cy, cz = self.com
+        return {**self.model_dump(), "length": length, "mass": s * self.mass, "com": (s * cx, cy, cz),
+                "inertia": (yy + zz, xx + zz, xx + yy, s**2 * jxy, s * jyz, s**2 * jzx)}
+
 
 class Box(_Frozen):
     """A rigid box body fixed to the trunk (trunk shell or payload), placed in L0."""
@@ -193,12 +210,12 @@ class Robot(_Frozen):
         return Robot.model_validate({**self.model_dump(), "hips": tuple(hips), "name": f"{self.name}-hex{shift:g}"})
 
     def with_links(self, coxa: float | None = None, femur: float | None = None, tibia: float | None = None) -> Robot:
-        """Other link lengths (m); masses, inertias and COM offsets are kept as they are."""
-        update = {}
+        """Other link lengths (m): each changed link is stretched along its axis at the same
+        density, so its mass, COM and inertia follow its length (:meth:`Link.stretched`)."""
+        data = self.model_dump()
         for key, value in (("coxa", coxa), ("femur", femur), ("tibia", tibia)):
-            if value is not None:
-                update[key] = getattr(self, key).model_copy(update={"length": value})
-        data = {**self.model_dump(), **{k: v.model_dump() for k, v in update.items()}}
+            if value is not None and value != getattr(self, key).length:
+                data[key] = getattr(self, key).stretched(value)
         return Robot.model_validate(data)
 
     def summary(self) -> dict[str, object]:

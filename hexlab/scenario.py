@@ -28,15 +28,20 @@ class Section(BaseModel):
 
 
 class RobotSection(Section):
-    """Which robot: the book's, with or without payload, optionally with a hexagonal trunk."""
+    """Which robot: the book's, with or without payload, or one derived from it (hexagonal trunk,
+    other link lengths, other actuators)."""
 
     payload: bool = Field(True, description="carry the 4.244 kg payload (6.700 kg in all, else 2.456 kg)")
     middle_hip_shift: float = Field(0.0, ge=0.0, le=0.12, description="hips S3, S4 moved outward (m): 0 rectangular, 0.1 hexagonal (§4.2.2.5)")
+    coxa_length: float = Field(0.085, ge=0.03, le=0.2, description="l_i1 (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
+    femur_length: float = Field(0.12, ge=0.05, le=0.3, description="l_i2 (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
+    tibia_length: float = Field(0.10, ge=0.05, le=0.3, description="l_i3 to the foot (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
     torque_limit: float = Field(6.0, ge=0.5, le=50.0, description="actuator torque limit ± (N·m)")
 
     def build(self) -> Robot:
         """The :class:`Robot` these settings describe."""
         robot = book_robot(payload=self.payload).model_copy(update={"torque_limit": self.torque_limit})
+        robot = robot.with_links(coxa=self.coxa_length, femur=self.femur_length, tibia=self.tibia_length)
         return robot.with_middle_hip_shift(self.middle_hip_shift) if self.middle_hip_shift else robot
 
 

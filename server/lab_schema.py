@@ -131,6 +131,9 @@ CONTROLS: tuple[Control, ...] = (
     Control("terrain.mu", "Friction μ", "Terrain", step=0.01, precision=2),
     # Robot
     Control("robot.payload", "Payload", "Robot", kind="checkbox"),
+    Control("robot.middle_hip_shift", "Middle-hip shift (m)", "Robot", step=0.005, precision=3),
+    Control("robot.femur_length", "Femur length (m)", "Robot", step=0.005, precision=3),
+    Control("robot.tibia_length", "Tibia length (m)", "Robot", step=0.005, precision=3),
     Control("robot.torque_limit", "Torque limit (N·m)", "Robot", step=0.5, precision=1),
 )
 """Every scenario control of the lab, in display order within each folder."""

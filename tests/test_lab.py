@@ -228,6 +228,19 @@ def test_unreachable_request_names_the_leg_and_keeps_the_last_good_run(recorder:
         ctl.close()
 
 
+def test_a_derived_robot_from_the_robot_controls(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        assert ctl.wait(ctl.request())
+        book = ctl.current
+        gen = ctl.set_value("robot.femur_length", 0.15)
+        assert gen is not None and ctl.wait(gen)
+        assert ctl.current is not book and ctl.current.scenario.robot.femur_length == 0.15
+        assert not recorder.errors
+    finally:
+        ctl.close()
+
+
 def test_invalid_values_are_explained_not_raised(recorder: _Recorder) -> None:
     ctl = recorder.controller(dynamics=False)
     try:
@@ -289,9 +302,12 @@ def test_latest_worker_debounces_on_the_leading_edge() -> None:
 
 
 # ---- per-frame arrays and readouts ---------------------------------------------------------------
-@pytest.fixture(scope="module")
-def view() -> RunView:
-    scenario = presets.load(presets.DEFAULT)
+DERIVED_ROBOT = {"robot.femur_length": 0.15, "robot.tibia_length": 0.12, "robot.middle_hip_shift": 0.05}
+
+
+@pytest.fixture(scope="module", params=[{}, DERIVED_ROBOT], ids=["book-robot", "derived-robot"])
+def view(request: pytest.FixtureRequest) -> RunView:
+    scenario = presets.load(presets.DEFAULT).with_overrides(request.param)
     return build_view(scenario, plan(scenario))
 
 

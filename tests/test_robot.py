@@ -8,9 +8,10 @@ import sys
 
 import numpy as np
 import pytest
+import trimesh
 from pydantic import ValidationError
 
-from hexlab.robot import Robot, book_robot
+from hexlab.robot import Link, Robot, book_robot
 
 
 def test_masses_match_the_book() -> None:
@@ -43,7 +44,33 @@ def test_derived_robots_are_one_call_away(robot: Robot) -> None:
     assert hexagonal.hips[0] == robot.hips[0] and hexagonal.mass == pytest.approx(robot.mass)
     longer = robot.with_links(femur=0.14)
     assert longer.femur.length == 0.14 and longer.reach > robot.reach
+    assert longer.mass == pytest.approx(robot.mass + 6 * robot.femur.mass * (0.14 / 0.12 - 1.0))
+    assert robot.with_links(femur=robot.femur.length) == robot
     assert Robot.model_validate_json(robot.model_dump_json()) == robot
+
+
+def test_a_stretched_link_has_the_mass_properties_of_the_stretched_solid() -> None:
+    """Link.stretched against trimesh's mass properties of a tilted box (all products non-zero)
+    stretched by s along x about the proximal joint at the origin."""
+    length, s, density = 0.12, 1.3, 2740.0
+    solid = trimesh.creation.box(extents=(0.1, 0.02, 0.03))
+    solid.apply_transform(trimesh.transformations.rotation_matrix(0.4, [0.3, 0.5, 0.8]))
+    solid.apply_translation((0.07, 0.004, -0.002))
+    solid.density = density
+
+    def as_link(body: trimesh.Trimesh, link_length: float) -> Link:
+        t = body.moment_inertia
+        return Link(length=link_length, offset=0.01, mass=body.mass,
+                    com=tuple(body.center_mass - np.array([link_length, 0.0, 0.0])),
+                    inertia=(t[0, 0], t[1, 1], t[2, 2], -t[0, 1], -t[1, 2], -t[0, 2]))
+
+    stretched = solid.copy()
+    stretched.apply_transform(np.diag([s, 1.0, 1.0, 1.0]))
+    ours = Link.model_validate(as_link(solid, length).stretched(s * length))
+    theirs = as_link(stretched, s * length)
+    assert ours.mass == pytest.approx(theirs.mass, rel=1e-12)
+    np.testing.assert_allclose(ours.com, theirs.com, atol=1e-15)
+    np.testing.assert_allclose(ours.inertia, theirs.inertia, rtol=1e-9, atol=1e-15)
 
 
 def test_invalid_robot_names_the_field(robot: Robot) -> None:

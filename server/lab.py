@@ -113,6 +113,7 @@ class LabSession:
             folders["Motion"] = gui.add_folder("Motion")
         with tabs.add_tab("Terrain", viser.Icon.MOUNTAIN):
             folders["Terrain"] = gui.add_folder("Terrain")
+        with tabs.add_tab("Robot", viser.Icon.ROBOT):
             folders["Robot"] = gui.add_folder("Robot")
         for control in CONTROLS:
             with folders[control.folder]:

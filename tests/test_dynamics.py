@@ -131,7 +131,31 @@ def test_book_331_weight_torques_and_power(runs: dict[str, Result]) -> None:
     support = np.abs(tau[plan.contact]).mean()
     swing = np.abs(tau[~plan.contact]).mean()
     assert support > swing
-    assert 0.3 < result.summary["P_av_W"] / 1.27 < 3.0  # reported beside the book's 1.27 W
+    # the book's 1.27 W; ours is 1.37 W (ratio 1.08, reasons in docs/physics.md "Energy and P_av")
+    assert result.summary["P_av_W"] / 1.27 == pytest.approx(1.0, abs=0.15)
+
+
+def test_book_331_normal_forces_follow_fig_4_8(runs: dict[str, Result]) -> None:
+    """Within each support the front legs' F_z rises and the rear legs' falls as the COG moves
+    forward; the middle legs stay nearly constant and carry the largest mean force."""
+    s = runs["book-3.3.1"].series
+    t = s["t"]
+    fz = np.stack([s[f"f{i}_z"] for i in range(1, 7)], axis=1)
+    down = np.stack([s[f"contact{i}"] for i in range(1, 7)], axis=1).astype(bool)
+    slopes: dict[int, list[float]] = {leg: [] for leg in range(6)}
+    for leg in range(6):
+        edges = np.diff(np.concatenate([[0], down[:, leg].astype(int), [0]]))
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+            if b - a > 4:
+                slopes[leg].append(np.polyfit(t[a:b], fz[a:b, leg], 1)[0])
+    for leg in (0, 1):
+        assert min(slopes[leg]) > 5.0  # N/s: front legs load up
+    for leg in (4, 5):
+        assert max(slopes[leg]) < -5.0  # rear legs unload
+    for leg in (2, 3):
+        assert max(abs(x) for x in slopes[leg]) < 2.0  # middle legs nearly constant
+    mean = [fz[down[:, leg], leg].mean() for leg in range(6)]
+    assert min(mean[2], mean[3]) > max(mean[0], mean[1], mean[4], mean[5])
 
 
 def test_book_332_bank_is_friction_infeasible_until_mu_is_raised() -> None:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_z
 from hexlab.gait import CycleClock, Gait
@@ -183,7 +184,7 @@ class TrunkPlan:
         else:
             vel_xy, acc_xy = u[:, None] * self.direction, u_dot[:, None] * self.direction
             yaw_rate, yaw_acc = np.zeros_like(t), np.zeros_like(t)
-        g, g1, g2, g3 = self.ground.derivatives(s)
+        g, g1, g2 = self.ground.derivatives(s)
         zp = self.pulses[0]
         z = self.z0 + zp.integral(t) + g - self.ground.height(0.0)
         z_rate = zp.value(t) + g1 * u
@@ -193,11 +194,12 @@ class TrunkPlan:
         eta_rate = np.stack([pitch.value(t), roll.value(t), yaw_rate], axis=-1)
         eta_acc = np.stack([pitch.rate(t), roll.rate(t), yaw_acc], axis=-1)
         if self.tilt:
-            # pitch up with the smoothed ground slope along the path: α = atan(g'(s))
-            den = 1.0 + g1 * g1
-            eta[:, 0] += np.arctan(g1)
-            eta_rate[:, 0] += g2 * u / den
-            eta_acc[:, 0] += (g3 * u * u + g2 * u_dot) / den - 2.0 * g1 * (g2 * u) ** 2 / den**2
+            # pitch with the fore-aft slope of the ground under the feet: α = atan(p(s))
+            p, p1, p2 = self.ground.slope(s)
+            den = 1.0 + p * p
+            eta[:, 0] += np.arctan(p)
+            eta_rate[:, 0] += p1 * u / den
+            eta_acc[:, 0] += (p2 * u * u + p1 * u_dot) / den - 2.0 * p * (p1 * u) ** 2 / den**2
         return TrunkState(
             position=np.column_stack([xy, z]),
             velocity=np.column_stack([vel_xy, z_rate]),
@@ -224,11 +226,14 @@ class TrunkPlan:
 
 
 class GroundProfile:
-    """The ground height under the body along the path, smoothed over about half a stride.
+    """The ground under the body along the path, smoothed over about half a stride.
 
-    g(s) is the mean terrain height at the six neutral foot positions when P0 has travelled s,
-    smoothed with a Gaussian of σ = stride/3 in s; its derivatives feed the body height (and the
-    optional tilt). On planar terrain (and Method I) it is zero.
+    g(s) is the mean terrain height at the six neutral foot positions when P0 has travelled s;
+    p(s) the fore-aft slope of those heights, the least-squares fit of height against each foot's
+    body-Y coordinate. Both are smoothed with a Gaussian of σ = stride/3 in s and held as cubic
+    splines, so the rates and accelerations taken from their derivatives are exactly those of
+    the positions; g feeds the body height, p the optional tilt. On planar terrain (and Method I)
+    both are zero: a plane given by η_G already tilts the frame G.
     """
 
     def __init__(self, trunk: TrunkPlan, terrain: Terrain, neutral_feet: FloatArray, stride: float,
@@ -239,30 +244,41 @@ class GroundProfile:
         ds = 0.005
         total = float(trunk.speed.integral(np.array([trunk.t_end]))[0])
         pad = 3.0 * stride
-        self.s = np.arange(-pad, total + pad + ds, ds)
-        xy, yaw = trunk.path(self.s)
+        grid = np.arange(-pad, total + pad + ds, ds)
+        xy, yaw = trunk.path(grid)
         rot = rot_z(yaw)[:, :2, :2]
         feet = xy[:, None, :] + np.einsum("nij,lj->nli", rot, neutral_feet[:, :2])
-        raw = terrain.height(feet[..., 0], feet[..., 1]).mean(axis=1)
+        heights = terrain.height(feet[..., 0], feet[..., 1])  # (n, 6)
+        along = neutral_feet[:, 1] - neutral_feet[:, 1].mean()
         sigma = max(stride / 3.0, 0.02)
         half = int(3 * sigma / ds)
         kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * ds / sigma) ** 2)
         kernel /= kernel.sum()
-        smooth = np.convolve(np.pad(raw, half, mode="edge"), kernel, mode="valid")
-        self.values = [smooth]
-        for _ in range(3):
-            self.values.append(np.gradient(self.values[-1], ds))
+
+        def smoothed(raw: FloatArray) -> CubicSpline:
+            return CubicSpline(grid, np.convolve(np.pad(raw, half, mode="edge"), kernel, mode="valid"))
+
+        self._height = smoothed(heights.mean(axis=1))
+        self._slope = smoothed(heights @ along / (along @ along))
 
     def height(self, s: float) -> float:
         """Smoothed ground height at path distance ``s`` (m)."""
-        return 0.0 if self.flat else float(np.interp(s, self.s, self.values[0]))
+        return 0.0 if self.flat else float(self._height(s))
 
     def derivatives(self, s: FloatArray) -> tuple[FloatArray, ...]:
-        """g, g', g'', g''' at path distances ``s``."""
-        if self.flat:
+        """g, g′, g″ at path distances ``s`` (m, 1, 1/m)."""
+        return self._with_derivatives(None if self.flat else self._height, s)
+
+    def slope(self, s: FloatArray) -> tuple[FloatArray, ...]:
+        """p, p′, p″: the fore-aft ground slope (1) and its derivatives in s (1/m, 1/m²)."""
+        return self._with_derivatives(None if self.flat else self._slope, s)
+
+    @staticmethod
+    def _with_derivatives(spline: CubicSpline | None, s: FloatArray) -> tuple[FloatArray, ...]:
+        if spline is None:
             zero = np.zeros_like(s)
-            return zero, zero, zero, zero
-        return tuple(np.interp(s, self.s, v) for v in self.values)
+            return zero, zero, zero
+        return spline(s), spline(s, 1), spline(s, 2)
 
 
 # ---- feet ---------------------------------------------------------------------------------------

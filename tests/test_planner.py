@@ -11,6 +11,7 @@ import pytest
 
 from hexlab import presets
 from hexlab.pipeline import pinocchio_states, robot_model
+from hexlab.kinematics import UnreachableFootError
 from hexlab.planner import MotionPlan, plan
 from hexlab.scenario import Scenario
 
@@ -183,7 +184,32 @@ def test_staircase_is_climbed(plans: dict[str, MotionPlan]) -> None:
     assert motion.feet[-1, :, 2].max() >= 0.10 - 1e-9  # front feet stand on the second step
 
 
-@pytest.mark.parametrize("name", ["slope-up", "bank-crab", "rough-ground", "stairs-up"])
+def test_staircase_is_descended_with_the_body_pitched_to_the_feet(plans: dict[str, MotionPlan]) -> None:
+    motion = plans["stairs-down"]
+    assert motion.base_position[-1, 2] - motion.base_position[0, 2] <= -0.05 + 1e-3
+    assert motion.feet[-1, :, 2].min() <= -0.10 + 1e-9  # front feet stand two steps down
+    pitch = np.degrees(np.arctan2(motion.base_rotation[:, 2, 1], motion.base_rotation[:, 1, 1]))
+    # nose down, by at most the slope between a foot row one rise down and the rows behind
+    assert pitch.max() < 0.01 and -20.0 < pitch.min() < -5.0
+    untilted = presets.load("stairs-down").with_overrides({"motion.tilt_to_ground": False})
+    with pytest.raises(UnreachableFootError, match=r"leg 1 .* at t = "):
+        plan(untilted)  # level, the front legs cannot reach the lower steps
+
+
+def test_tilted_trunk_rates_match_finite_differences() -> None:
+    motion = plan(presets.load("stairs-down").with_overrides({"time_step": 0.005, "gait.cycles": 6}))
+    h = motion.scenario.time_step
+    rot = motion.base_rotation
+    # ω from the rotation: [ω]× ≈ (R(t+h) − R(t−h))/(2h) · R(t)ᵀ
+    skew = np.einsum("nij,nkj->nik", (rot[2:] - rot[:-2]) / (2 * h), rot[1:-1])
+    omega_fd = np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], axis=-1)
+    assert np.abs(motion.omega[:, 0]).max() > 0.05  # it really pitches
+    np.testing.assert_allclose(motion.omega[1:-1], omega_fd, atol=2e-3)
+    alpha_fd = (motion.omega[2:] - motion.omega[:-2]) / (2 * h)
+    np.testing.assert_allclose(motion.omega_dot[1:-1], alpha_fd, atol=0.05 * np.abs(motion.omega_dot).max())
+
+
+@pytest.mark.parametrize("name", ["slope-up", "bank-crab", "rough-ground", "stairs-up", "stairs-down"])
 def test_terrain_presets_run_to_the_end(plans: dict[str, MotionPlan], name: str) -> None:
     motion = plans[name]
     assert motion.t[-1] == pytest.approx(motion.cycle_ends[-1])

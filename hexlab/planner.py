@@ -156,7 +156,7 @@ class TrunkPlan:
                 pulse.add(a, mid, sign * peak)
                 pulse.add(mid, b, -sign * peak)
         self.eta0 = np.array([m.initial_pitch_deg * DEG, m.initial_roll_deg * DEG, self.yaw0])
-        self.tilt = m.tilt_to_ground and m.kind == "straight"
+        self.tilt = m.tilt_to_ground
         self.ground = GroundProfile(self, terrain, neutral_feet, scenario.gait.stroke / scenario.gait.duty_factor,
                                     enabled=m.follow_terrain)
         self.z0 = self.ground.height(0.0) + scenario.stance.body_height
@@ -193,13 +193,11 @@ class TrunkPlan:
         eta = np.stack([self.eta0[0] + pitch.integral(t), self.eta0[1] + roll.integral(t), yaw], axis=-1)
         eta_rate = np.stack([pitch.value(t), roll.value(t), yaw_rate], axis=-1)
         eta_acc = np.stack([pitch.rate(t), roll.rate(t), yaw_acc], axis=-1)
-        if self.tilt:
-            # pitch with the fore-aft slope of the ground under the feet: α = atan(p(s))
-            p, p1, p2 = self.ground.slope(s)
-            den = 1.0 + p * p
-            eta[:, 0] += np.arctan(p)
-            eta_rate[:, 0] += p1 * u / den
-            eta_acc[:, 0] += (p2 * u * u + p1 * u_dot) / den - 2.0 * p * (p1 * u) ** 2 / den**2
+        if self.tilt:  # the body's z axis along the normal of the ground plane under the feet
+            for axis, (angle, rate, accel) in enumerate(self.ground.tilt(s)):
+                eta[:, axis] += angle
+                eta_rate[:, axis] += rate * u
+                eta_acc[:, axis] += accel * u * u + rate * u_dot
         return TrunkState(
             position=np.column_stack([xy, z]),
             velocity=np.column_stack([vel_xy, z_rate]),
@@ -229,11 +227,12 @@ class GroundProfile:
     """The ground under the body along the path, smoothed over about half a stride.
 
     g(s) is the mean terrain height at the six neutral foot positions when P0 has travelled s;
-    p(s) the fore-aft slope of those heights, the least-squares fit of height against each foot's
-    body-Y coordinate. Both are smoothed with a Gaussian of σ = stride/3 in s and held as cubic
-    splines, so the rates and accelerations taken from their derivatives are exactly those of
-    the positions; g feeds the body height, p the optional tilt. On planar terrain (and Method I)
-    both are zero: a plane given by η_G already tilts the frame G.
+    (p_x, p_y)(s) the slopes of the plane fitted to those heights by least squares in G's X and Y.
+    Both are smoothed with a Gaussian of σ = stride/3 in s. The tilt that puts the body's z axis
+    on that plane's normal is α = atan p_y, β = −asin(p_x/√(1 + p_x² + p_y²)) for any yaw (the
+    Bryant yaw is the innermost rotation). g, α and β are held as cubic splines in s, so the
+    rates and accelerations taken from their derivatives are exactly those of the positions. On
+    planar terrain (and Method I) all are zero: a plane given by η_G already tilts the frame G.
     """
 
     def __init__(self, trunk: TrunkPlan, terrain: Terrain, neutral_feet: FloatArray, stride: float,
@@ -249,17 +248,21 @@ class GroundProfile:
         rot = rot_z(yaw)[:, :2, :2]
         feet = xy[:, None, :] + np.einsum("nij,lj->nli", rot, neutral_feet[:, :2])
         heights = terrain.height(feet[..., 0], feet[..., 1])  # (n, 6)
-        along = neutral_feet[:, 1] - neutral_feet[:, 1].mean()
+        centred = feet - feet.mean(axis=1, keepdims=True)
+        fit = np.einsum("nli,nlj->nij", centred, centred)
+        rhs = np.einsum("nli,nl->ni", centred, heights - heights.mean(axis=1, keepdims=True))
+        slopes = np.linalg.solve(fit, rhs[..., None])[..., 0]  # (n, 2): p_x, p_y
         sigma = max(stride / 3.0, 0.02)
         half = int(3 * sigma / ds)
         kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * ds / sigma) ** 2)
         kernel /= kernel.sum()
 
-        def smoothed(raw: FloatArray) -> CubicSpline:
-            return CubicSpline(grid, np.convolve(np.pad(raw, half, mode="edge"), kernel, mode="valid"))
+        def smoothed(raw: FloatArray) -> FloatArray:
+            return np.convolve(np.pad(raw, half, mode="edge"), kernel, mode="valid")
 
-        self._height = smoothed(heights.mean(axis=1))
-        self._slope = smoothed(heights @ along / (along @ along))
+        self._height = CubicSpline(grid, smoothed(heights.mean(axis=1)))
+        px, py = smoothed(slopes[:, 0]), smoothed(slopes[:, 1])
+        self._tilt = (CubicSpline(grid, np.arctan(py)), CubicSpline(grid, -np.arcsin(px / np.sqrt(1.0 + px**2 + py**2))))
 
     def height(self, s: float) -> float:
         """Smoothed ground height at path distance ``s`` (m)."""
@@ -269,9 +272,11 @@ class GroundProfile:
         """g, g′, g″ at path distances ``s`` (m, 1, 1/m)."""
         return self._with_derivatives(None if self.flat else self._height, s)
 
-    def slope(self, s: FloatArray) -> tuple[FloatArray, ...]:
-        """p, p′, p″: the fore-aft ground slope (1) and its derivatives in s (1/m, 1/m²)."""
-        return self._with_derivatives(None if self.flat else self._slope, s)
+    def tilt(self, s: FloatArray) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]]:
+        """(α, α′, α″) and (β, β′, β″): the tilt to the ground plane (rad, rad/m, rad/m²)."""
+        if self.flat:
+            return self._with_derivatives(None, s), self._with_derivatives(None, s)
+        return self._with_derivatives(self._tilt[0], s), self._with_derivatives(self._tilt[1], s)
 
     @staticmethod
     def _with_derivatives(spline: CubicSpline | None, s: FloatArray) -> tuple[FloatArray, ...]:

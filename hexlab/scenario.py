@@ -145,7 +145,7 @@ class MotionSection(Section):
     start_x: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, x in G (m)")
     start_y: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, y in G (m)")
     follow_terrain: bool = Field(True, description="keep the body height above the ground under the feet (smoothed)")
-    tilt_to_ground: bool = Field(False, description="pitch the body with the smoothed ground (stairs, slopes of a height field)")
+    tilt_to_ground: bool = Field(False, description="tilt the body (pitch and roll) to the plane fitted through the smoothed ground under the feet (stairs, height fields)")
 
     @property
     def crab_direction_deg(self) -> float:

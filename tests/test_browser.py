@@ -120,9 +120,9 @@ def test_lab_in_the_browser(lab, browser) -> None:
     assert after != before
     assert session.controller.current.scenario.gait.duty_factor == pytest.approx(0.75)
 
-    # a stroke the legs cannot follow: a notification names the leg, the last run stays
+    # a body too high for the legs: a notification names the leg, the last run stays
     good = session.controller.current
-    _set_number(page, "Stroke (m)", 0.2)
+    _set_number(page, "Body height (m)", 0.2)
     note = page.get_by_text(re.compile(r"Leg \d \([a-z-]+\) cannot reach")).first
     note.wait_for(timeout=20_000)
     assert re.search(r"Leg \d", note.inner_text())

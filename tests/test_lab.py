@@ -121,7 +121,7 @@ def test_a_control_change_from_the_tab_produces_a_new_run(lab) -> None:
         summary = probe.wait_for(lambda m: "DF 0.75" in str(m.get("updates", "")) and
                                  "P_av" in str(m.get("updates", "")), timeout=20, since=mark)
         assert summary is not None
-        uuid = probe.gui_uuid("Stroke (m)")
+        uuid = probe.gui_uuid("Body height (m)")
         mark = len(probe.windows)
         probe.set_gui(uuid, 0.2)
         note = probe.wait_for(lambda m: m.get("type") == "NotificationShowMessage", timeout=20, since=mark)
@@ -213,7 +213,7 @@ def test_unreachable_request_names_the_leg_and_keeps_the_last_good_run(recorder:
     try:
         assert ctl.wait(ctl.request())
         good = ctl.current
-        gen = ctl.set_value("gait.stroke", 0.2)
+        gen = ctl.set_value("stance.body_height", 0.2)
         assert gen is not None and ctl.wait(gen)
         assert recorder.errors, "no error reported"
         err = recorder.errors[-1]
@@ -222,8 +222,8 @@ def test_unreachable_request_names_the_leg_and_keeps_the_last_good_run(recorder:
         assert "Traceback" not in err.body
         assert ctl.current is good
         # back to a good value: runs again
-        gen = ctl.set_value("gait.stroke", 0.06)
-        assert ctl.wait(gen) and ctl.current is not good and ctl.current.scenario.gait.stroke == 0.06
+        gen = ctl.set_value("stance.body_height", 0.12)
+        assert ctl.wait(gen) and ctl.current is not good and ctl.current.scenario.stance.body_height == 0.12
     finally:
         ctl.close()
 

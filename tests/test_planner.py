@@ -196,17 +196,40 @@ def test_staircase_is_descended_with_the_body_pitched_to_the_feet(plans: dict[st
         plan(untilted)  # level, the front legs cannot reach the lower steps
 
 
-def test_tilted_trunk_rates_match_finite_differences() -> None:
-    motion = plan(presets.load("stairs-down").with_overrides({"time_step": 0.005, "gait.cycles": 6}))
+@pytest.mark.parametrize(("name", "overrides"), [
+    ("stairs-down", {"gait.cycles": 6}),
+    ("rough-ground", {"motion.kind": "turning", "motion.tilt_to_ground": True, "gait.cycles": 2}),
+], ids=["stairs-down", "rough-turning"])
+def test_tilted_trunk_rates_match_finite_differences(name: str, overrides: dict[str, object]) -> None:
+    motion = plan(presets.load(name).with_overrides({"time_step": 0.005, **overrides}))
     h = motion.scenario.time_step
     rot = motion.base_rotation
     # ω from the rotation: [ω]× ≈ (R(t+h) − R(t−h))/(2h) · R(t)ᵀ
     skew = np.einsum("nij,nkj->nik", (rot[2:] - rot[:-2]) / (2 * h), rot[1:-1])
     omega_fd = np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], axis=-1)
-    assert np.abs(motion.omega[:, 0]).max() > 0.05  # it really pitches
+    assert np.abs(motion.omega[:, :2]).max() > 0.005  # it really tilts
     np.testing.assert_allclose(motion.omega[1:-1], omega_fd, atol=2e-3)
     alpha_fd = (motion.omega[2:] - motion.omega[:-2]) / (2 * h)
     np.testing.assert_allclose(motion.omega_dot[1:-1], alpha_fd, atol=0.05 * np.abs(motion.omega_dot).max())
+
+
+PLANE_SLOPES = (0.06, 0.04)  # dh/dx, dh/dy of a plane given as a height map
+
+
+@pytest.mark.parametrize("motion", [
+    {"motion.kind": "straight", "motion.initial_yaw_deg": 30.0},
+    {"motion.kind": "crab", "motion.crab_angle_deg": 70.0},
+    {"motion.kind": "turning", "motion.turn_radius": 1.0},
+], ids=["straight-yawed", "crab", "turning"])
+def test_tilt_puts_the_body_axis_on_the_ground_normal(motion: dict[str, object]) -> None:
+    grid = np.linspace(-3.0, 3.0, 61)
+    heights = PLANE_SLOPES[0] * grid[None, :] + PLANE_SLOPES[1] * grid[:, None]
+    scenario = presets.load("tripod-flat").with_overrides({
+        "terrain.kind": "heightmap", "terrain.heightmap": {"x": grid.tolist(), "y": grid.tolist(), "z": heights.tolist()},
+        "motion.tilt_to_ground": True, "gait.cycles": 2, "gait.stroke": 0.05, **motion})
+    plan_ = plan(scenario)
+    normal = np.array([-PLANE_SLOPES[0], -PLANE_SLOPES[1], 1.0]) / np.linalg.norm([*PLANE_SLOPES, 1.0])
+    np.testing.assert_allclose(plan_.base_rotation[:, :, 2], np.broadcast_to(normal, (len(plan_.t), 3)), atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["slope-up", "bank-crab", "rough-ground", "stairs-up", "stairs-down"])
@@ -217,7 +240,7 @@ def test_terrain_presets_run_to_the_end(plans: dict[str, MotionPlan], name: str)
 
 
 @pytest.mark.parametrize(("overrides", "pattern"), [
-    (["gait.stroke=0.2", "motion.speed=0.2", "gait.duty_factor=0.5"], r"leg \d \(.*\) cannot reach .* at t = \d+\.\d+ s"),
+    (["stance.spread=0.209", "gait.stroke=0.2", "motion.speed=0.2"], r"leg \d \(.*\) cannot reach .* at t = \d+\.\d+ s"),
     (["stance.body_height=0.2", "stance.spread=0.27"], r"leg \d .* at t = 0\.000 s"),
 ])
 def test_unreachable_request_exits_with_leg_and_time(overrides: list[str], pattern: str) -> None:
@@ -239,3 +262,13 @@ def test_scenario_round_trips_and_names_bad_fields() -> None:
         scenario.with_overrides({"gait.duty_factor": 0.3})
     with pytest.raises(KeyError, match="no field 'speeed'"):
         scenario.with_overrides({"motion.speeed": 1})
+
+
+@pytest.mark.parametrize("terrain", [{}, {"terrain.kind": "stairs"}, {"terrain.kind": "rough"},
+                                     {"terrain.slope_deg": 10.0}, {"terrain.bank_deg": 10.0}],
+                         ids=["flat", "stairs", "rough", "slope", "bank"])
+@pytest.mark.parametrize("motion", ["straight", "crab", "turning"])
+def test_the_lab_default_takes_every_motion_and_terrain(motion: str, terrain: dict[str, object]) -> None:
+    """The lab opens on the default preset; each Motion and Terrain choice from it must walk."""
+    motion_plan = plan(presets.load(presets.DEFAULT).with_overrides({"motion.kind": motion, **terrain}))
+    assert motion_plan.t[-1] == pytest.approx(motion_plan.cycle_ends[-1])

@@ -220,3 +220,12 @@ def test_superposed_touchdown_impact_spikes_only_the_landing_leg() -> None:
     np.testing.assert_allclose(extra[~landing], 0.0, atol=1e-12)  # and nowhere else
     tau_extra = on.extras["torques"] - off.extras["torques"]
     np.testing.assert_allclose(tau_extra[~landing], 0.0, atol=1e-12)
+
+
+def test_average_power_converges_with_the_time_step() -> None:
+    """P_av at the lab's h = 0.02 s is within 0.5 % of h = 0.005 s (measured 0.3 %)."""
+    def p_av(h: float) -> float:
+        return simulate(presets.load("tripod-flat").with_overrides({"time_step": h, "gait.cycles": 2})).summary["P_av_W"]
+    fine = p_av(0.005)
+    assert p_av(0.02) == pytest.approx(fine, rel=5e-3)
+    assert p_av(0.01) == pytest.approx(fine, rel=2e-3)

@@ -1,4 +1,4 @@
-"""Scenario-level CLI commands: ``presets``, ``simulate`` and ``serve`` (see :mod:`hexlab.cli`)."""
+"""Scenario-level CLI commands: ``presets``, ``simulate``, ``sweep`` and ``serve`` (see :mod:`hexlab.cli`)."""
 
 from __future__ import annotations
 
@@ -30,6 +30,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     sim.add_argument("--out", type=Path, help="write the series (.csv, .parquet or .json)")
     sim.add_argument("--summary", type=Path, help="also write the summary JSON to this file")
     sim.set_defaults(run=_cmd_simulate)
+
+    sweep = sub.add_parser("sweep", help="run a scenario over a grid of values; one row per point")
+    source = sweep.add_mutually_exclusive_group(required=True)
+    source.add_argument("--preset", metavar="NAME", help="a preset scenario")
+    source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                       help="override a field of the base scenario")
+    sweep.add_argument("--grid", action="append", required=True, metavar="PATH=V1,V2,...",
+                       help="values of one field, e.g. motion.speed=0.05,0.1; several --grid make a product")
+    sweep.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
+    sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
+    sweep.set_defaults(run=_cmd_sweep)
 
     serve = sub.add_parser("serve", help="run the REST API and the live lab in one process")
     serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -95,6 +107,47 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         args.summary.write_text(text + "\n")
     print(text)
     return 0
+
+
+SWEEP_COLUMNS = ("feasible", "P_av_W", "E_s", "nesm_min_m", "dgsm_min", "tau_max_Nm")
+SWEEP_COLUMNS_KINEMATICS = ("duration_s", "distance_m", "ssm_min_m", "nesm_min_m")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from hexlab.sweep import run_sweep, sweep_scenarios, sweep_table
+    from hexlab.tables import TABLE_FORMATS, write_table
+
+    if args.out and args.out.suffix.lower() not in TABLE_FORMATS:
+        raise CliError(f"--out {args.out}: the extension must be .csv, .parquet or .json")
+    base = load_scenario(args.preset, args.scenario, args.overrides)
+    grid: dict[str, list[object]] = {}
+    for item in args.grid:
+        if "=" not in item or not item.split("=", 1)[1].strip():
+            raise CliError(f"--grid {item!r}: expected PATH=V1,V2,..., e.g. motion.speed=0.05,0.1")
+        key, values = item.split("=", 1)
+        grid[key.strip()] = [parse_value(v.strip()) for v in values.split(",")]
+    try:
+        sweep_scenarios(base, grid)  # every point is valid before any runs
+    except KeyError as err:
+        raise CliError(str(err.args[0])) from None
+    except ValidationError as err:
+        raise CliError("; ".join(describe_errors(err))) from None
+    rows = run_sweep(base, grid, kinematics_only=args.kinematics_only)
+    columns, table = sweep_table(rows, list(grid))
+    if args.out:
+        write_table(args.out, columns, table)
+    shown = [*grid, *(SWEEP_COLUMNS_KINEMATICS if args.kinematics_only else SWEEP_COLUMNS)]
+    print(" ".join(f"{c:>16}" for c in shown))
+    for row, values in zip(rows, table):
+        cells = [f"{values[c]:>16.5g}" if isinstance(values.get(c), float) else f"{values.get(c)!s:>16}"
+                 for c in shown[:len(grid)]]
+        if row.error:
+            print(" ".join(cells), f"  error: {row.error}")
+        else:
+            cells += [f"{values[c]:>16.5g}" if isinstance(values[c], float) else f"{values[c]!s:>16}"
+                      for c in shown[len(grid):]]
+            print(" ".join(cells))
+    return EXIT_IMPOSSIBLE if all(row.error for row in rows) else 0
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:

@@ -10,9 +10,6 @@ too large a request is 413, a full queue 429. No input yields a 500 with a trace
 
 from __future__ import annotations
 
-import csv
-import io
-import itertools
 import json
 import logging
 import math
@@ -35,6 +32,8 @@ from starlette.concurrency import run_in_threadpool
 from hexlab import presets
 from hexlab.results import Result
 from hexlab.scenario import Scenario
+from hexlab.sweep import grid_points
+from hexlab.tables import table_csv, table_parquet
 from server.jobs import JOB_STATES, JobRunner, JobStore, QueueFull
 from server.settings import Settings
 
@@ -224,46 +223,6 @@ def _series_response(result: Result, fmt: str, stem: str) -> Response:
     return JSONResponse(result.to_json())
 
 
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ""
-    if isinstance(value, (list, dict)):
-        return json.dumps(value)
-    return str(value)
-
-
-def _table_csv(columns: list[str], rows: list[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([_cell(row[c]) for c in columns])
-    return buf.getvalue()
-
-
-def _table_parquet(columns: list[str], rows: list[dict[str, Any]]) -> bytes:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    arrays = {}
-    for c in columns:
-        values = [row[c] for row in rows]
-        if all(v is None for v in values):
-            arrays[c] = pa.array(values, type=pa.string() if c == "error" else pa.float64())
-            continue
-        try:
-            arrays[c] = pa.array(values)
-        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):  # mixed types: keep them readable
-            arrays[c] = pa.array([None if v is None else v if isinstance(v, str) else json.dumps(v) for v in values],
-                                 type=pa.string())
-    sink = io.BytesIO()
-    pq.write_table(pa.table(arrays) if arrays else pa.table({}), sink)
-    return sink.getvalue()
-
-
-# ---- the app ------------------------------------------------------------------------------------
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The REST app for ``settings`` (default: data in ``$HEXLAB_DATA_DIR`` or ``./data``)."""
     if settings is None:
@@ -430,8 +389,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                           f"more than the limit {limit} per job: use fewer values"}])
         swept = list(grid)
         scenarios, points = [], []
-        for k, combo in enumerate(itertools.product(*grid.values())):
-            point = dict(zip(swept, combo))
+        for k, point in enumerate(grid_points(grid)):
             try:
                 scenarios.append(base.with_overrides(point) if point else base)
             except ValidationError as err:
@@ -496,10 +454,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise HTTPException(404, detail=f"no job {job_id!r}")
         columns, rows = table
         if fmt == "csv":
-            return Response(_table_csv(columns, rows), media_type=CSV,
+            return Response(table_csv(columns, rows), media_type=CSV,
                             headers={"Content-Disposition": f'attachment; filename="job-{job_id}.csv"'})
         if fmt == "parquet":
-            return Response(_table_parquet(columns, rows), media_type=PARQUET,
+            return Response(table_parquet(columns, rows), media_type=PARQUET,
                             headers={"Content-Disposition": f'attachment; filename="job-{job_id}.parquet"'})
         state = store.state(job_id)
         return JSONResponse({"id": job_id, "state": state, "columns": columns, "rows": rows})

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from hexlab.scenario import Scenario
+from hexlab.tables import flatten_summary
 
 log = logging.getLogger("hexlab.server.jobs")
 
@@ -296,23 +297,6 @@ class JobStore:
 def _interrupted_note(job: sqlite3.Row) -> str:
     note = f"interrupted: the server stopped before the job finished; {job['done']} of {job['total']} items finished"
     return note + (f", {job['failed']} failed" if job["failed"] else "")
-
-
-def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
-    """The scalar summary keys; nested dicts of scalars flattened to ``key_sub`` (``sum_fz_N_min``);
-    lists of strings (``warnings``) joined by ``"; "``; other lists left out."""
-    out: dict[str, Any] = {}
-    for key, value in summary.items():
-        if isinstance(value, dict):
-            for sub, v in value.items():
-                if v is None or isinstance(v, (bool, int, float, str)):
-                    out[f"{key}_{sub}"] = v
-        elif isinstance(value, list):
-            if all(isinstance(v, str) for v in value):
-                out[key] = "; ".join(value)
-        elif value is None or isinstance(value, (bool, int, float, str)):
-            out[key] = value
-    return out
 
 
 def _job_dict(row: sqlite3.Row) -> dict[str, Any]:

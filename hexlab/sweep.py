@@ -1,0 +1,60 @@
+"""Parameter sweeps: a base scenario × a grid of dotted paths to values, run one after another.
+
+The grid is the cartesian product in row-major order (the last path varies fastest), as for the
+REST API's jobs. A point whose footholds are out of reach gets its error in the table and the
+other points still run.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+from hexlab.kinematics import UnreachableFootError
+from hexlab.scenario import Scenario
+from hexlab.simulate import simulate
+from hexlab.tables import flatten_summary
+
+
+def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
+    """Every point of ``grid`` as ``{path: value}``, row-major (the last path varies fastest)."""
+    return [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One point of a sweep: its grid values, its summary or the error that stopped it."""
+
+    point: dict[str, Any]
+    summary: dict[str, Any] | None
+    error: str | None
+
+
+def sweep_scenarios(base: Scenario, grid: dict[str, list[Any]]) -> list[tuple[dict[str, Any], Scenario]]:
+    """The scenario of every grid point; raises ``KeyError`` (unknown path) or pydantic's
+    ``ValidationError`` (a value out of range) before anything runs."""
+    return [(point, base.with_overrides(point) if point else base) for point in grid_points(grid)]
+
+
+def run_sweep(base: Scenario, grid: dict[str, list[Any]], kinematics_only: bool = False) -> list[SweepRow]:
+    """Run every point of the sweep; unreachable points are kept as rows with their error."""
+    rows = []
+    for point, scenario in sweep_scenarios(base, grid):
+        try:
+            rows.append(SweepRow(point, simulate(scenario, kinematics_only=kinematics_only).summary, None))
+        except UnreachableFootError as err:
+            rows.append(SweepRow(point, None, str(err)))
+    return rows
+
+
+def sweep_table(rows: list[SweepRow], swept: list[str]) -> tuple[list[str], list[dict[str, Any]]]:
+    """Columns (swept paths, the scalar summary keys, ``error``) and one dict per row."""
+    columns = list(swept)
+    table = []
+    for row in rows:
+        flat = flatten_summary(row.summary or {})
+        columns += [key for key in flat if key not in columns]
+        table.append({**row.point, **flat, "error": row.error})
+    columns.append("error")
+    return columns, table

@@ -1,0 +1,66 @@
+"""Sweeps: grid order, one row per point, errors kept per point, and the ``hexlab sweep`` CLI."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hexlab import presets
+from hexlab.simulate import simulate
+from hexlab.sweep import grid_points, run_sweep, sweep_table
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = presets.load("tripod-flat").with_overrides({"gait.cycles": 1, "time_step": 0.05})
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "hexlab.cli", "sweep", *args], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+def test_grid_points_are_row_major() -> None:
+    points = grid_points({"a": [1, 2], "b": ["x", "y", "z"]})
+    assert [(p["a"], p["b"]) for p in points] == [(1, "x"), (1, "y"), (1, "z"), (2, "x"), (2, "y"), (2, "z")]
+    assert grid_points({}) == [{}]
+
+
+def test_each_row_is_the_run_of_its_point() -> None:
+    grid = {"motion.speed": [0.06, 0.1], "gait.duty_factor": [0.5, 0.75]}
+    rows = run_sweep(BASE, grid)
+    columns, table = sweep_table(rows, list(grid))
+    assert columns[:2] == list(grid) and columns[-1] == "error" and "P_av_W" in columns
+    for row, point in zip(table, grid_points(grid)):
+        alone = simulate(BASE.with_overrides(point)).summary  # the same scenario, run by itself
+        assert row["P_av_W"] == alone["P_av_W"] and row["sum_fz_N_mean"] == alone["sum_fz_N"]["mean"]
+        assert row["error"] is None and {k: row[k] for k in grid} == point
+
+
+def test_cli_sweep_writes_the_table_and_keeps_unreachable_points(tmp_path: Path) -> None:
+    out = tmp_path / "sweep.csv"
+    run = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--set", "time_step=0.05",
+               "--grid", "stance.body_height=0.1,0.2", "--out", str(out))
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert lines[0].split()[0] == "stance.body_height" and len(lines) == 3
+    assert "error: leg 1 (front-left) cannot reach" in lines[2] and "t = 0.000 s" in lines[2]
+    table = list(csv.DictReader(out.open()))
+    assert [r["stance.body_height"] for r in table] == ["0.1", "0.2"]
+    assert table[0]["error"] == "" and float(table[0]["P_av_W"]) > 0 and "cannot reach" in table[1]["error"]
+
+
+@pytest.mark.parametrize(("grid", "code", "message"), [
+    ("stance.body_height=0.2", 3, "leg 1"),
+    ("motion.sped=0.1", 2, "motion.sped: no field 'sped'"),
+    ("motion.speed=0.1,9", 2, "motion.speed = 9: Input should be less than or equal to 0.4"),
+    ("motion.speed=", 2, "expected PATH=V1,V2"),
+])
+def test_cli_sweep_errors(grid: str, code: int, message: str) -> None:
+    run = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", grid, "--kinematics-only")
+    assert run.returncode == code
+    assert message in (run.stdout if code == 3 else run.stderr)
+    if code == 2:
+        assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr

@@ -136,18 +136,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     columns, table = sweep_table(rows, list(grid))
     if args.out:
         write_table(args.out, columns, table)
-    shown = [*grid, *(SWEEP_COLUMNS_KINEMATICS if args.kinematics_only else SWEEP_COLUMNS)]
-    print(" ".join(f"{c:>16}" for c in shown))
+    results = SWEEP_COLUMNS_KINEMATICS if args.kinematics_only else SWEEP_COLUMNS
+    print(" ".join(f"{c:>16}" for c in [*grid, *results]))
     for row, values in zip(rows, table):
-        cells = [f"{values[c]:>16.5g}" if isinstance(values.get(c), float) else f"{values.get(c)!s:>16}"
-                 for c in shown[:len(grid)]]
-        if row.error:
-            print(" ".join(cells), f"  error: {row.error}")
-        else:
-            cells += [f"{values[c]:>16.5g}" if isinstance(values[c], float) else f"{values[c]!s:>16}"
-                      for c in shown[len(grid):]]
-            print(" ".join(cells))
+        cells = " ".join(_cell(values[c]) for c in grid)
+        print(f"{cells}   error: {row.error}" if row.error else " ".join([cells, *(_cell(values[c]) for c in results)]))
     return EXIT_IMPOSSIBLE if all(row.error for row in rows) else 0
+
+
+def _cell(value: object) -> str:
+    """One 16-wide cell of the printed sweep table."""
+    return f"{value:>16.5g}" if isinstance(value, float) else f"{value!s:>16}"
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:

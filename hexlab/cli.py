@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from hexlab.robot import book_robot
+from hexlab.robot import Robot, book_robot
 
 EXIT_BAD_INPUT = 2
 EXIT_IMPOSSIBLE = 3
@@ -41,17 +41,19 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hexlab", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    robot = sub.add_parser("robot", help="print a JSON summary of the book's robot")
-    robot.add_argument("--no-payload", action="store_true", help="without the 4.244 kg payload")
+    robot = sub.add_parser("robot", help="print a JSON summary of the book's robot (or one derived from it)")
+    _robot_options(robot)
     robot.set_defaults(run=_cmd_robot)
 
     export = sub.add_parser("export", help="write the robot as URDF or regenerate its meshes")
     export_sub = export.add_subparsers(dest="what", required=True)
-    urdf = export_sub.add_parser("urdf", help="write the URDF (meshes from assets/meshes/)")
-    urdf.add_argument("--no-payload", action="store_true")
+    urdf = export_sub.add_parser("urdf", help="write the URDF (the book's meshes from assets/meshes/, a derived "
+                                              "robot's beside the URDF)")
+    _robot_options(urdf)
     urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
     urdf.set_defaults(run=_cmd_export_urdf)
     meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
+    _robot_options(meshes)
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
 
@@ -61,25 +63,58 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _robot_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-payload", action="store_true", help="without the 4.244 kg payload")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="robot.FIELD=VALUE",
+                        help="a derived robot, e.g. robot.femur_length=0.15 or robot.middle_hip_shift=0.1")
+
+
+def _robot(args: argparse.Namespace) -> Robot:
+    """The robot the options describe: the book's, or the scenario's robot section with ``--set``."""
+    if not args.overrides:
+        return book_robot(payload=not args.no_payload)
+    from pydantic import ValidationError
+
+    from hexlab.scenario import Scenario, describe_errors, parse_value
+
+    pairs: dict[str, object] = {"robot.payload": not args.no_payload}
+    for item in args.overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().startswith("robot."):
+            raise CliError(f"--set {item!r}: expected robot.FIELD=VALUE, e.g. robot.femur_length=0.15")
+        pairs[key.strip()] = parse_value(value.strip())
+    try:
+        return Scenario().with_overrides(pairs).robot.build()
+    except KeyError as err:
+        raise CliError(str(err.args[0])) from None
+    except ValidationError as err:
+        raise CliError("; ".join(describe_errors(err))) from None
+
+
 def _cmd_robot(args: argparse.Namespace) -> int:
-    print(json.dumps(book_robot(payload=not args.no_payload).summary(), indent=2))
+    print(json.dumps(_robot(args).summary(), indent=2))
     return 0
 
 
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
+    from hexlab.meshes import MESH_DIR, write_meshes
     from hexlab.model import write_urdf
 
     if not args.output.parent.exists():
         raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
-    path = write_urdf(book_robot(payload=not args.no_payload), args.output)
-    print(path)
+    robot = _robot(args)
+    mesh_dir = MESH_DIR
+    if args.overrides:  # a derived robot: its own meshes, beside the URDF
+        mesh_dir = args.output.parent / f"{args.output.stem}_meshes"
+        write_meshes(robot, mesh_dir)
+    print(write_urdf(robot, args.output, mesh_dir))
     return 0
 
 
 def _cmd_export_meshes(args: argparse.Namespace) -> int:
     from hexlab.meshes import MESH_DIR, write_meshes
 
-    for path in write_meshes(book_robot(), args.output or MESH_DIR):
+    for path in write_meshes(_robot(args), args.output or MESH_DIR):
         print(path)
     return 0
 

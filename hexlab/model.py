@@ -72,11 +72,10 @@ def urdf_string(robot: Robot, mesh_dir: str | os.PathLike[str] | None = MESH_DIR
     return ET.tostring(root, encoding="unicode", xml_declaration=True)
 
 
-def write_urdf(robot: Robot, path: str | os.PathLike[str]) -> Path:
-    """Write the URDF to ``path`` with mesh paths relative to the file's folder."""
+def write_urdf(robot: Robot, path: str | os.PathLike[str], mesh_dir: str | os.PathLike[str] = MESH_DIR) -> Path:
+    """Write the URDF to ``path``, its meshes referenced in ``mesh_dir`` relative to the file's folder."""
     path = Path(path).resolve()
-    mesh_dir = os.path.relpath(MESH_DIR, path.parent)
-    path.write_text(urdf_string(robot, mesh_dir))
+    path.write_text(urdf_string(robot, os.path.relpath(Path(mesh_dir).resolve(), path.parent)))
     return path
 
 

@@ -216,6 +216,7 @@ class Robot(_Frozen):
         for key, value in (("coxa", coxa), ("femur", femur), ("tibia", tibia)):
             if value is not None and value != getattr(self, key).length:
                 data[key] = getattr(self, key).stretched(value)
+                data["name"] = f"{data['name']}-{key}{value:g}"
         return Robot.model_validate(data)
 
     def summary(self) -> dict[str, object]:

@@ -19,14 +19,19 @@ from hexlab.robot import Robot, book_robot
 from tests.test_kinematics import random_joints
 
 
-@pytest.fixture(scope="module", params=[True, False], ids=["payload", "no-payload"])
+DERIVED = ["--set", "robot.femur_length=0.15", "--set", "robot.tibia_length=0.12", "--set", "robot.middle_hip_shift=0.05"]
+
+
+@pytest.fixture(scope="module", params=["payload", "no-payload", "derived"])
 def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Robot]:
     """The URDF written by ``hexlab export urdf`` and the robot it should describe."""
     path = tmp_path_factory.mktemp("urdf") / "robot.urdf"
-    flags = [] if request.param else ["--no-payload"]
+    flags = {"payload": [], "no-payload": ["--no-payload"], "derived": DERIVED}[request.param]
     subprocess.run([sys.executable, "-m", "hexlab.cli", "export", "urdf", *flags, "-o", str(path)],
                    check=True, capture_output=True)
-    return path, book_robot(payload=request.param)
+    if request.param == "derived":
+        return path, book_robot().with_links(femur=0.15, tibia=0.12).with_middle_hip_shift(0.05)
+    return path, book_robot(payload=request.param == "payload")
 
 
 def test_exported_urdf_loads_in_pinocchio(exported: tuple[Path, Robot]) -> None:
@@ -38,7 +43,9 @@ def test_exported_urdf_loads_in_pinocchio(exported: tuple[Path, Robot]) -> None:
     assert all(model.existJointName(f"leg{i}_{j}") for i in range(1, 7) for j in ("coxa", "femur", "tibia"))
     assert model.existFrame("base")
     assert sum(inertia.mass for inertia in model.inertias) == pytest.approx(robot.mass, abs=1e-9)
-    assert robot.mass == pytest.approx(6.700 if robot.payload else 2.456, abs=1e-12)
+    book_mass = 6.700 if robot.payload else 2.456
+    stretched = 6 * (robot.femur.mass - 0.041 + robot.tibia.mass - 0.110)  # 0 for the book's robot
+    assert robot.mass == pytest.approx(book_mass + stretched, abs=1e-12)
 
 
 def test_fk_equals_pinocchio_frames_from_the_urdf(exported: tuple[Path, Robot]) -> None:

@@ -88,3 +88,21 @@ def test_cli_robot_summary(flag: list[str], mass: float) -> None:
     assert summary["mass_kg"] == mass
     assert len(summary["legs"]) == 6 and len(summary["joints"]) == 18
     assert summary["joints"][0] == "leg1_coxa"
+
+
+def test_cli_robot_summary_of_a_derived_robot() -> None:
+    out = subprocess.run([sys.executable, "-m", "hexlab.cli", "robot", "--set", "robot.femur_length=0.15"],
+                         capture_output=True, text=True, check=True).stdout
+    summary = json.loads(out)
+    assert summary["link_lengths_m"]["femur"] == 0.15 and summary["name"] == "book-femur0.15"
+    assert summary["mass_kg"] == pytest.approx(6.7 + 6 * 0.041 * (0.15 / 0.12 - 1.0), abs=1e-6)
+
+
+@pytest.mark.parametrize(("setting", "message"), [
+    ("robot.femur_length=9", "robot.femur_length = 9: Input should be less than or equal to 0.3"),
+    ("gait.stroke=0.1", "expected robot.FIELD=VALUE"),
+    ("robot.femur=0.1", "robot.femur: no field 'femur'"),
+])
+def test_cli_robot_rejects_bad_settings_in_one_line(setting: str, message: str) -> None:
+    run = subprocess.run([sys.executable, "-m", "hexlab.cli", "robot", "--set", setting], capture_output=True, text=True)
+    assert run.returncode == 2 and message in run.stderr and run.stderr.count("\n") == 1

@@ -122,6 +122,8 @@ CONTROLS: tuple[Control, ...] = (
             visible_when=("terrain.kind", ("stairs",))),
     Control("terrain.stair_tread", "Stair tread (m)", "Terrain", step=0.01, precision=2,
             visible_when=("terrain.kind", ("stairs",))),
+    Control("terrain.stair_direction", "Stairs go", "Terrain", kind="dropdown",
+            visible_when=("terrain.kind", ("stairs",))),
     Control("terrain.rough_amplitude", "Roughness (m)", "Terrain", step=0.001, precision=3,
             visible_when=("terrain.kind", ("rough",))),
     Control("terrain.rough_wavelength", "Wavelength (m)", "Terrain", step=0.05, precision=2,
@@ -129,6 +131,7 @@ CONTROLS: tuple[Control, ...] = (
     Control("terrain.rough_seed", "Seed", "Terrain", kind="number", step=1,
             visible_when=("terrain.kind", ("rough",))),
     Control("terrain.mu", "Friction μ", "Terrain", step=0.01, precision=2),
+    Control("motion.tilt_to_ground", "Tilt body to ground", "Terrain", kind="checkbox"),
     # Robot
     Control("robot.payload", "Payload", "Robot", kind="checkbox"),
     Control("robot.middle_hip_shift", "Middle-hip shift (m)", "Robot", step=0.005, precision=3),

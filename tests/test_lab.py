@@ -241,6 +241,21 @@ def test_a_derived_robot_from_the_robot_controls(recorder: _Recorder) -> None:
         ctl.close()
 
 
+def test_stairs_down_with_the_body_tilted_from_the_terrain_controls(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        assert ctl.wait(ctl.request())
+        for path, value in (("terrain.kind", "stairs"), ("terrain.stair_direction", "down"),
+                            ("motion.tilt_to_ground", True)):
+            gen = ctl.set_value(path, value)
+            assert gen is not None and ctl.wait(gen)
+        terrain = ctl.current.scenario.terrain
+        assert (terrain.kind, terrain.stair_direction) == ("stairs", "down")
+        assert ctl.current.scenario.motion.tilt_to_ground and not recorder.errors
+    finally:
+        ctl.close()
+
+
 def test_invalid_values_are_explained_not_raised(recorder: _Recorder) -> None:
     ctl = recorder.controller(dynamics=False)
     try:

@@ -245,13 +245,16 @@ def test_stairs_down_with_the_body_tilted_from_the_terrain_controls(recorder: _R
     ctl = recorder.controller(dynamics=False)
     try:
         assert ctl.wait(ctl.request())
-        for path, value in (("terrain.kind", "stairs"), ("terrain.stair_direction", "down"),
-                            ("motion.tilt_to_ground", True)):
+        assert ctl.current.scenario.motion.tilt_to_ground  # the default preset tilts on uneven ground
+        for path, value in (("terrain.kind", "stairs"), ("terrain.stair_direction", "down")):
             gen = ctl.set_value(path, value)
             assert gen is not None and ctl.wait(gen)
         terrain = ctl.current.scenario.terrain
         assert (terrain.kind, terrain.stair_direction) == ("stairs", "down")
-        assert ctl.current.scenario.motion.tilt_to_ground and not recorder.errors
+        assert not recorder.errors
+        gen = ctl.set_value("motion.tilt_to_ground", False)  # level, the front legs miss the lower steps
+        assert gen is not None and ctl.wait(gen)
+        assert recorder.errors and recorder.errors[-1].kind == "unreachable"
     finally:
         ctl.close()
 

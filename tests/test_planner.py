@@ -264,11 +264,20 @@ def test_scenario_round_trips_and_names_bad_fields() -> None:
         scenario.with_overrides({"motion.speeed": 1})
 
 
-@pytest.mark.parametrize("terrain", [{}, {"terrain.kind": "stairs"}, {"terrain.kind": "rough"},
-                                     {"terrain.slope_deg": 10.0}, {"terrain.bank_deg": 10.0}],
-                         ids=["flat", "stairs", "rough", "slope", "bank"])
+@pytest.mark.parametrize("terrain", [{}, {"terrain.kind": "stairs"}, {"terrain.kind": "stairs", "terrain.stair_direction": "down"},
+                                     {"terrain.kind": "rough"}, {"terrain.slope_deg": 10.0}, {"terrain.bank_deg": 10.0}],
+                         ids=["flat", "stairs-up", "stairs-down", "rough", "slope", "bank"])
 @pytest.mark.parametrize("motion", ["straight", "crab", "turning"])
 def test_the_lab_default_takes_every_motion_and_terrain(motion: str, terrain: dict[str, object]) -> None:
-    """The lab opens on the default preset; each Motion and Terrain choice from it must walk."""
-    motion_plan = plan(presets.load(presets.DEFAULT).with_overrides({"motion.kind": motion, **terrain}))
+    """The lab opens on the default preset; each Motion and Terrain choice from it must walk.
+
+    One exception: crabbing down the stairs, the crab's 20° coxa rotation puts the front-right
+    foot about 7 cm further ahead, onto the lower step and out of reach; it must be reported.
+    """
+    scenario = presets.load(presets.DEFAULT).with_overrides({"motion.kind": motion, **terrain})
+    if motion == "crab" and terrain.get("terrain.stair_direction") == "down":
+        with pytest.raises(UnreachableFootError, match=r"leg 2 \(front-right\) .* at t = "):
+            plan(scenario)
+        return
+    motion_plan = plan(scenario)
     assert motion_plan.t[-1] == pytest.approx(motion_plan.cycle_ends[-1])

@@ -21,25 +21,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pre.set_defaults(run=_cmd_presets)
 
     sim = sub.add_parser("simulate", help="run one scenario and print its summary as JSON")
-    source = sim.add_mutually_exclusive_group(required=True)
-    source.add_argument("--preset", metavar="NAME", help="a preset scenario")
-    source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
-    sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                     help="override a field by its dotted path, e.g. gait.duty_factor=0.75")
-    sim.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
+    _scenario_options(sim)
     sim.add_argument("--out", type=Path, help="write the series (.csv, .parquet or .json)")
     sim.add_argument("--summary", type=Path, help="also write the summary JSON to this file")
     sim.set_defaults(run=_cmd_simulate)
 
     sweep = sub.add_parser("sweep", help="run a scenario over a grid of values; one row per point")
-    source = sweep.add_mutually_exclusive_group(required=True)
-    source.add_argument("--preset", metavar="NAME", help="a preset scenario")
-    source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
-    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
-                       help="override a field of the base scenario")
+    _scenario_options(sweep)
     sweep.add_argument("--grid", action="append", required=True, metavar="PATH=V1,V2,...",
                        help="values of one field, e.g. motion.speed=0.05,0.1; several --grid make a product")
-    sweep.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
     sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
     sweep.set_defaults(run=_cmd_sweep)
 
@@ -50,6 +40,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     serve.add_argument("--data-dir", type=Path, default=None,
                        help="job store and results (default $HEXLAB_DATA_DIR or ./data)")
     serve.set_defaults(run=_cmd_serve)
+
+
+def _scenario_options(parser: argparse.ArgumentParser) -> None:
+    """The scenario source (a preset or a JSON file), ``--set`` overrides and ``--kinematics-only``."""
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--preset", metavar="NAME", help="a preset scenario")
+    source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                        help="override a field by its dotted path, e.g. gait.duty_factor=0.75")
+    parser.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:

@@ -185,6 +185,9 @@ def test_chapter4_trends_hold_on_small_sweeps() -> None:
     assert wave["nesm_min_m"] > tripod["nesm_min_m"]
     low, high = _summary("tripod-flat", {"stance.body_height": 0.09}), _summary("tripod-flat", {"stance.body_height": 0.13})
     assert high["nesm_min_m"] < low["nesm_min_m"]
+    # §4.2.2.6: energy and both margins grow with the crab angle (legs at their straight posture)
+    narrow, wide = (_summary("tripod-flat", {"motion.kind": "crab", "motion.crab_angle_deg": a}) for a in (20.0, 90.0))
+    assert all(wide[key] > narrow[key] for key in ("P_av_W", "E_s", "nesm_min_m", "dgsm_min"))
 
 
 def test_fast_slip_uses_sliding_friction_or_says_why_not() -> None:

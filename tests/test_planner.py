@@ -269,15 +269,13 @@ def test_scenario_round_trips_and_names_bad_fields() -> None:
                          ids=["flat", "stairs-up", "stairs-down", "rough", "slope", "bank"])
 @pytest.mark.parametrize("motion", ["straight", "crab", "turning"])
 def test_the_lab_default_takes_every_motion_and_terrain(motion: str, terrain: dict[str, object]) -> None:
-    """The lab opens on the default preset; each Motion and Terrain choice from it must walk.
-
-    One exception: crabbing down the stairs, the crab's 20° coxa rotation puts the front-right
-    foot about 7 cm further ahead, onto the lower step and out of reach; it must be reported.
-    """
-    scenario = presets.load(presets.DEFAULT).with_overrides({"motion.kind": motion, **terrain})
-    if motion == "crab" and terrain.get("terrain.stair_direction") == "down":
-        with pytest.raises(UnreachableFootError, match=r"leg 2 \(front-right\) .* at t = "):
-            plan(scenario)
-        return
-    motion_plan = plan(scenario)
+    """The lab opens on the default preset; each Motion and Terrain choice from it must walk."""
+    motion_plan = plan(presets.load(presets.DEFAULT).with_overrides({"motion.kind": motion, **terrain}))
     assert motion_plan.t[-1] == pytest.approx(motion_plan.cycle_ends[-1])
+
+
+@pytest.mark.parametrize("angle", [20.0, 45.0, 70.0, 90.0])
+def test_the_lab_default_crabs_at_every_angle(angle: float) -> None:
+    motion_plan = plan(presets.load(presets.DEFAULT).with_overrides({"motion.kind": "crab", "motion.crab_angle_deg": angle}))
+    travel = motion_plan.base_position[-1] - motion_plan.base_position[0]
+    assert np.degrees(np.arctan2(travel[0], travel[1])) == pytest.approx(angle, abs=1e-6)

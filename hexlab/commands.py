@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     _scenario_options(sweep)
     sweep.add_argument("--grid", action="append", required=True, metavar="PATH=V1,V2,...",
                        help="values of one field, e.g. motion.speed=0.05,0.1; several --grid make a product")
+    sweep.add_argument("--workers", type=int, default=1, metavar="N", help="worker processes (default 1)")
     sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
     sweep.set_defaults(run=_cmd_sweep)
 
@@ -132,7 +133,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise CliError(str(err.args[0])) from None
     except ValidationError as err:
         raise CliError("; ".join(describe_errors(err))) from None
-    rows = run_sweep(base, grid, kinematics_only=args.kinematics_only)
+    if not 1 <= args.workers <= 64:
+        raise CliError(f"--workers = {args.workers}: must lie in [1, 64]")
+    rows = run_sweep(base, grid, kinematics_only=args.kinematics_only, workers=args.workers)
     columns, table = sweep_table(rows, list(grid))
     if args.out:
         write_table(args.out, columns, table)

@@ -1,4 +1,4 @@
-"""Parameter sweeps: a base scenario × a grid of dotted paths to values, run one after another.
+"""Parameter sweeps: a base scenario × a grid of dotted paths to values.
 
 The grid is the cartesian product in row-major order (the last path varies fastest), as for the
 REST API's jobs. A point whose footholds are out of reach gets its error in the table and the
@@ -8,6 +8,8 @@ other points still run.
 from __future__ import annotations
 
 import itertools
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,15 +39,27 @@ def sweep_scenarios(base: Scenario, grid: dict[str, list[Any]]) -> list[tuple[di
     return [(point, base.with_overrides(point) if point else base) for point in grid_points(grid)]
 
 
-def run_sweep(base: Scenario, grid: dict[str, list[Any]], kinematics_only: bool = False) -> list[SweepRow]:
-    """Run every point of the sweep; unreachable points are kept as rows with their error."""
-    rows = []
-    for point, scenario in sweep_scenarios(base, grid):
-        try:
-            rows.append(SweepRow(point, simulate(scenario, kinematics_only=kinematics_only).summary, None))
-        except UnreachableFootError as err:
-            rows.append(SweepRow(point, None, str(err)))
-    return rows
+def run_sweep(base: Scenario, grid: dict[str, list[Any]], kinematics_only: bool = False,
+              workers: int = 1) -> list[SweepRow]:
+    """Run every point of the sweep, in ``workers`` processes (forkserver) when more than one;
+    unreachable points are kept as rows with their error. Rows come in grid order."""
+    points = sweep_scenarios(base, grid)
+    scenarios = [scenario.model_dump_json() for _, scenario in points]
+    if workers > 1 and len(points) > 1:
+        context = multiprocessing.get_context("forkserver")
+        with ProcessPoolExecutor(min(workers, len(points)), mp_context=context) as pool:
+            outcomes = list(pool.map(_run_point, scenarios, [kinematics_only] * len(points)))
+    else:
+        outcomes = [_run_point(scenario, kinematics_only) for scenario in scenarios]
+    return [SweepRow(point, summary, error) for (point, _), (summary, error) in zip(points, outcomes)]
+
+
+def _run_point(scenario_json: str, kinematics_only: bool) -> tuple[dict[str, Any] | None, str | None]:
+    """One point: ``(summary, None)``, or ``(None, message)`` when a foothold is out of reach."""
+    try:
+        return simulate(Scenario.model_validate_json(scenario_json), kinematics_only=kinematics_only).summary, None
+    except UnreachableFootError as err:
+        return None, str(err)
 
 
 def sweep_table(rows: list[SweepRow], swept: list[str]) -> tuple[list[str], list[dict[str, Any]]]:

@@ -64,3 +64,11 @@ def test_cli_sweep_errors(grid: str, code: int, message: str) -> None:
     assert message in (run.stdout if code == 3 else run.stderr)
     if code == 2:
         assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr
+
+
+def test_workers_give_the_same_table_in_grid_order() -> None:
+    grid = {"motion.speed": [0.06, 0.1, 0.14], "stance.body_height": [0.1, 0.2]}  # body 0.2 m: out of reach
+    serial = sweep_table(run_sweep(BASE, grid, kinematics_only=True), list(grid))
+    parallel = sweep_table(run_sweep(BASE, grid, kinematics_only=True, workers=2), list(grid))
+    assert parallel == serial
+    assert [row["error"] is None for row in serial[1]] == [True, False] * 3

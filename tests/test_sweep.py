@@ -72,3 +72,25 @@ def test_workers_give_the_same_table_in_grid_order() -> None:
     parallel = sweep_table(run_sweep(BASE, grid, kinematics_only=True, workers=2), list(grid))
     assert parallel == serial
     assert [row["error"] is None for row in serial[1]] == [True, False] * 3
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".json"])
+def test_tables_round_trip_in_every_format(tmp_path: Path, suffix: str) -> None:
+    import json
+
+    import pyarrow.parquet as pq
+
+    from hexlab.tables import write_table
+
+    rows = run_sweep(BASE, {"stance.body_height": [0.1, 0.2]}, kinematics_only=True)
+    columns, table = sweep_table(rows, ["stance.body_height"])
+    path = write_table(tmp_path / f"sweep{suffix}", columns, table)
+    if suffix == ".parquet":
+        back = pq.read_table(path).to_pylist()
+    else:
+        data = json.loads(path.read_text())
+        assert data["columns"] == columns
+        back = data["rows"]
+    assert [r["stance.body_height"] for r in back] == [0.1, 0.2]
+    assert back[0]["error"] is None and "cannot reach" in back[1]["error"]
+    assert back[0]["nesm_min_m"] == pytest.approx(table[0]["nesm_min_m"]) and back[1]["nesm_min_m"] is None

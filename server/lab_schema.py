@@ -132,6 +132,8 @@ CONTROLS: tuple[Control, ...] = (
             visible_when=("terrain.kind", ("rough",))),
     Control("terrain.mu", "Friction μ", "Terrain", step=0.01, precision=2),
     Control("motion.tilt_to_ground", "Tilt body to ground", "Terrain", kind="checkbox"),
+    Control("slip.speed", "Foot slip (m/s)", "Terrain", step=0.001, precision=3),
+    Control("slip.angle_deg", "Slip direction (°)", "Terrain", step=5.0, precision=0),
     # Robot
     Control("robot.payload", "Payload", "Robot", kind="checkbox"),
     Control("robot.middle_hip_shift", "Middle-hip shift (m)", "Robot", step=0.005, precision=3),

@@ -259,6 +259,19 @@ def test_stairs_down_with_the_body_tilted_from_the_terrain_controls(recorder: _R
         ctl.close()
 
 
+def test_foot_slip_from_the_terrain_controls(recorder: _Recorder) -> None:
+    ctl = recorder.controller(dynamics=False)
+    try:
+        assert ctl.wait(ctl.request())
+        for path, value in (("slip.speed", 0.004), ("slip.angle_deg", 30.0)):
+            gen = ctl.set_value(path, value)
+            assert gen is not None and ctl.wait(gen)
+        slip = ctl.current.scenario.slip
+        assert (slip.speed, slip.angle_deg) == (0.004, 30.0) and not recorder.errors
+    finally:
+        ctl.close()
+
+
 def test_invalid_values_are_explained_not_raised(recorder: _Recorder) -> None:
     ctl = recorder.controller(dynamics=False)
     try:

@@ -228,30 +228,31 @@ def test_unreachable_request_names_the_leg_and_keeps_the_last_good_run(recorder:
         ctl.close()
 
 
-def test_a_derived_robot_from_the_robot_controls(recorder: _Recorder) -> None:
+def _settled(recorder: _Recorder, changes: dict[str, object]):
+    """A kinematics-only controller on the default preset after each change has run in turn."""
     ctl = recorder.controller(dynamics=False)
-    try:
-        assert ctl.wait(ctl.request())
-        book = ctl.current
-        gen = ctl.set_value("robot.femur_length", 0.15)
+    assert ctl.wait(ctl.request())
+    for path, value in changes.items():
+        gen = ctl.set_value(path, value)
         assert gen is not None and ctl.wait(gen)
-        assert ctl.current is not book and ctl.current.scenario.robot.femur_length == 0.15
-        assert not recorder.errors
+    return ctl
+
+
+def test_a_derived_robot_from_the_robot_controls(recorder: _Recorder) -> None:
+    ctl = _settled(recorder, {"robot.femur_length": 0.15})
+    try:
+        assert ctl.current.scenario.robot.femur_length == 0.15 and not recorder.errors
+        assert ctl.current.plan.robot.femur.length == 0.15  # the run's robot, not only the scenario
     finally:
         ctl.close()
 
 
 def test_stairs_down_with_the_body_tilted_from_the_terrain_controls(recorder: _Recorder) -> None:
-    ctl = recorder.controller(dynamics=False)
+    ctl = _settled(recorder, {"terrain.kind": "stairs", "terrain.stair_direction": "down"})
     try:
-        assert ctl.wait(ctl.request())
         assert ctl.current.scenario.motion.tilt_to_ground  # the default preset tilts on uneven ground
-        for path, value in (("terrain.kind", "stairs"), ("terrain.stair_direction", "down")):
-            gen = ctl.set_value(path, value)
-            assert gen is not None and ctl.wait(gen)
         terrain = ctl.current.scenario.terrain
-        assert (terrain.kind, terrain.stair_direction) == ("stairs", "down")
-        assert not recorder.errors
+        assert (terrain.kind, terrain.stair_direction) == ("stairs", "down") and not recorder.errors
         gen = ctl.set_value("motion.tilt_to_ground", False)  # level, the front legs miss the lower steps
         assert gen is not None and ctl.wait(gen)
         assert recorder.errors and recorder.errors[-1].kind == "unreachable"
@@ -260,12 +261,8 @@ def test_stairs_down_with_the_body_tilted_from_the_terrain_controls(recorder: _R
 
 
 def test_foot_slip_from_the_terrain_controls(recorder: _Recorder) -> None:
-    ctl = recorder.controller(dynamics=False)
+    ctl = _settled(recorder, {"slip.speed": 0.004, "slip.angle_deg": 30.0})
     try:
-        assert ctl.wait(ctl.request())
-        for path, value in (("slip.speed", 0.004), ("slip.angle_deg", 30.0)):
-            gen = ctl.set_value(path, value)
-            assert gen is not None and ctl.wait(gen)
         slip = ctl.current.scenario.slip
         assert (slip.speed, slip.angle_deg) == (0.004, 30.0) and not recorder.errors
     finally:

@@ -128,14 +128,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         key, values = item.split("=", 1)
         grid[key.strip()] = [parse_value(v.strip()) for v in values.split(",")]
     try:
-        sweep_scenarios(base, grid)  # every point is valid before any runs
+        points = sweep_scenarios(base, grid)  # every point is valid before any runs
     except KeyError as err:
         raise CliError(str(err.args[0])) from None
     except ValidationError as err:
         raise CliError("; ".join(describe_errors(err))) from None
     if not 1 <= args.workers <= 64:
         raise CliError(f"--workers = {args.workers}: must lie in [1, 64]")
-    rows = run_sweep(base, grid, kinematics_only=args.kinematics_only, workers=args.workers)
+    rows = run_sweep(points, kinematics_only=args.kinematics_only, workers=args.workers)
     columns, table = sweep_table(rows, list(grid))
     if args.out:
         write_table(args.out, columns, table)

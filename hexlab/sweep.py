@@ -39,12 +39,11 @@ def sweep_scenarios(base: Scenario, grid: dict[str, list[Any]]) -> list[tuple[di
     return [(point, base.with_overrides(point) if point else base) for point in grid_points(grid)]
 
 
-def run_sweep(base: Scenario, grid: dict[str, list[Any]], kinematics_only: bool = False,
+def run_sweep(points: list[tuple[dict[str, Any], Scenario]], kinematics_only: bool = False,
               workers: int = 1) -> list[SweepRow]:
-    """Run every point of the sweep, in ``workers`` processes (forkserver) when more than one;
-    unreachable points are kept as rows with their error. Rows come in grid order."""
-    points = sweep_scenarios(base, grid)
-    scenarios = [scenario.model_dump_json() for _, scenario in points]
+    """Run the points of :func:`sweep_scenarios`, in ``workers`` processes (forkserver) when more
+    than one; unreachable points are kept as rows with their error. Rows come in grid order."""
+    scenarios = [scenario for _, scenario in points]
     if workers > 1 and len(points) > 1:
         context = multiprocessing.get_context("forkserver")
         with ProcessPoolExecutor(min(workers, len(points)), mp_context=context) as pool:
@@ -54,10 +53,10 @@ def run_sweep(base: Scenario, grid: dict[str, list[Any]], kinematics_only: bool 
     return [SweepRow(point, summary, error) for (point, _), (summary, error) in zip(points, outcomes)]
 
 
-def _run_point(scenario_json: str, kinematics_only: bool) -> tuple[dict[str, Any] | None, str | None]:
+def _run_point(scenario: Scenario, kinematics_only: bool) -> tuple[dict[str, Any] | None, str | None]:
     """One point: ``(summary, None)``, or ``(None, message)`` when a foothold is out of reach."""
     try:
-        return simulate(Scenario.model_validate_json(scenario_json), kinematics_only=kinematics_only).summary, None
+        return simulate(scenario, kinematics_only=kinematics_only).summary, None
     except UnreachableFootError as err:
         return None, str(err)
 

@@ -11,7 +11,7 @@ import pytest
 
 from hexlab import presets
 from hexlab.simulate import simulate
-from hexlab.sweep import grid_points, run_sweep, sweep_table
+from hexlab.sweep import grid_points, run_sweep, sweep_scenarios, sweep_table
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = presets.load("tripod-flat").with_overrides({"gait.cycles": 1, "time_step": 0.05})
@@ -30,7 +30,7 @@ def test_grid_points_are_row_major() -> None:
 
 def test_each_row_is_the_run_of_its_point() -> None:
     grid = {"motion.speed": [0.06, 0.1], "gait.duty_factor": [0.5, 0.75]}
-    rows = run_sweep(BASE, grid)
+    rows = run_sweep(sweep_scenarios(BASE, grid))
     columns, table = sweep_table(rows, list(grid))
     assert columns[:2] == list(grid) and columns[-1] == "error" and "P_av_W" in columns
     for row, point in zip(table, grid_points(grid)):
@@ -68,8 +68,8 @@ def test_cli_sweep_errors(grid: str, code: int, message: str) -> None:
 
 def test_workers_give_the_same_table_in_grid_order() -> None:
     grid = {"motion.speed": [0.06, 0.1, 0.14], "stance.body_height": [0.1, 0.2]}  # body 0.2 m: out of reach
-    serial = sweep_table(run_sweep(BASE, grid, kinematics_only=True), list(grid))
-    parallel = sweep_table(run_sweep(BASE, grid, kinematics_only=True, workers=2), list(grid))
+    serial = sweep_table(run_sweep(sweep_scenarios(BASE, grid), kinematics_only=True), list(grid))
+    parallel = sweep_table(run_sweep(sweep_scenarios(BASE, grid), kinematics_only=True, workers=2), list(grid))
     assert parallel == serial
     assert [row["error"] is None for row in serial[1]] == [True, False] * 3
 
@@ -82,7 +82,7 @@ def test_tables_round_trip_in_every_format(tmp_path: Path, suffix: str) -> None:
 
     from hexlab.tables import write_table
 
-    rows = run_sweep(BASE, {"stance.body_height": [0.1, 0.2]}, kinematics_only=True)
+    rows = run_sweep(sweep_scenarios(BASE, {"stance.body_height": [0.1, 0.2]}), kinematics_only=True)
     columns, table = sweep_table(rows, ["stance.body_height"])
     path = write_table(tmp_path / f"sweep{suffix}", columns, table)
     if suffix == ".parquet":

@@ -416,8 +416,9 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
             lead = g.stroke * (0.5 - elapsed)
         else:  # stroke: every foot falls behind by S − s0 per swing; centre that drift on neutral
             lead = 0.5 * len(swings) * (stride - swing_length)
-        hold = trunk.advance(foothold(0.0, None, 0), lead)
-        hold[2] = foothold(0.0, None, 0)[2] if method1 else float(terrain.height(hold[0], hold[1]))
+        start = foothold(0.0, None, 0)
+        hold = trunk.advance(start, lead)
+        hold[2] = start[2] if method1 else float(terrain.height(hold[0], hold[1]))
     else:
         hold = foothold(mid_support(0.0, lift_phases[0]), None, 0)
     support_start = 0.0

@@ -2,16 +2,18 @@
 
     .venv/bin/python examples/duty_factor_sweep.py [--cycles N]
 
-The same sweep runs in the background through the REST API as a job (docs/api.md).
+The same sweep runs from the command line (``hexlab sweep``) or in the background through the
+REST API as a job (docs/api.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 
 from hexlab import presets
-from hexlab.simulate import simulate
+from hexlab.sweep import run_sweep, sweep_scenarios
+
+GRID = {"gait.duty_factor": [0.5, 2 / 3, 0.75], "motion.speed": [0.06, 0.1]}
 
 
 def main() -> None:
@@ -20,10 +22,14 @@ def main() -> None:
     args = parser.parse_args()
     base = presets.load("tripod-flat").with_overrides({"gait.cycles": args.cycles})
     print(f"{'DF':>5} {'v (m/s)':>8} {'P_av (W)':>9} {'E_s':>7} {'NESM (mm)':>10} {'DGSM':>7} feasible")
-    for duty, speed in itertools.product((0.5, 2 / 3, 0.75), (0.06, 0.1)):
-        summary = simulate(base.with_overrides({"gait.duty_factor": duty, "motion.speed": speed})).summary
-        print(f"{duty:5.2f} {speed:8.2f} {summary['P_av_W']:9.3f} {summary['E_s']:7.3f} "
-              f"{summary['nesm_min_m'] * 1e3:10.2f} {summary['dgsm_min']:7.3f} {summary['feasible']}")
+    for row in run_sweep(sweep_scenarios(base, GRID)):
+        duty, speed = row.point["gait.duty_factor"], row.point["motion.speed"]
+        if row.summary is None:
+            print(f"{duty:5.2f} {speed:8.2f}  {row.error}")
+            continue
+        s = row.summary
+        print(f"{duty:5.2f} {speed:8.2f} {s['P_av_W']:9.3f} {s['E_s']:7.3f} "
+              f"{s['nesm_min_m'] * 1e3:10.2f} {s['dgsm_min']:7.3f} {s['feasible']}")
 
 
 if __name__ == "__main__":

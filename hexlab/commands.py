@@ -90,12 +90,19 @@ def load_scenario(preset: str | None, path: Path | None, overrides: list[str]) -
         raise CliError(f"scenario file {path}: not valid JSON ({err.msg} at line {err.lineno})") from None
 
 
+def _check_out(path: Path | None) -> None:
+    """``--out`` must name a .csv, .parquet or .json file (the formats of series and tables)."""
+    from hexlab.results import FORMATS
+
+    if path is not None and path.suffix.lower().lstrip(".") not in FORMATS:
+        raise CliError(f"--out {path}: the extension must be .csv, .parquet or .json")
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from hexlab.kinematics import UnreachableFootError
     from hexlab.simulate import simulate
 
-    if args.out and args.out.suffix.lower() not in (".csv", ".parquet", ".json"):
-        raise CliError(f"--out {args.out}: the extension must be .csv, .parquet or .json")
+    _check_out(args.out)
     scenario = load_scenario(args.preset, args.scenario, args.overrides)
     try:
         result = simulate(scenario, kinematics_only=args.kinematics_only)
@@ -116,10 +123,9 @@ SWEEP_COLUMNS_KINEMATICS = ("duration_s", "distance_m", "ssm_min_m", "nesm_min_m
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from hexlab.sweep import run_sweep, sweep_scenarios, sweep_table
-    from hexlab.tables import TABLE_FORMATS, write_table
+    from hexlab.tables import write_table
 
-    if args.out and args.out.suffix.lower() not in TABLE_FORMATS:
-        raise CliError(f"--out {args.out}: the extension must be .csv, .parquet or .json")
+    _check_out(args.out)
     base = load_scenario(args.preset, args.scenario, args.overrides)
     grid: dict[str, list[object]] = {}
     for item in args.grid:

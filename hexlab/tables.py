@@ -10,9 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from hexlab.results import json_safe
-
-TABLE_FORMATS = (".csv", ".parquet", ".json")
+from hexlab.results import FORMATS, json_safe
 
 
 def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
@@ -78,7 +76,7 @@ def write_table(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> P
     elif suffix == ".json":
         path.write_text(table_json(columns, rows) + "\n")
     else:
-        raise ValueError(f"{path}: the extension must be one of {', '.join(TABLE_FORMATS)}")
+        raise ValueError(f"{path}: the extension must be one of {', '.join('.' + f for f in FORMATS)}")
     return path
 
 

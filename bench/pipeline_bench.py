@@ -15,7 +15,7 @@ import pinocchio as pin
 from qpsolvers import solve_qp
 
 from hexlab import presets
-from hexlab.contact import friction_pyramid
+from hexlab.contact import terrain_basis
 from hexlab.distribution import FootConstraints, distribute
 from hexlab.dynamics import InverseDynamics
 from hexlab.kinematics import inverse_kinematics, joint_accelerations, joint_rates, relative_foot_motion
@@ -46,7 +46,7 @@ def main(preset: str = "tripod-flat") -> dict[str, float]:
     q, v, a = pinocchio_states(rm, motion)
     gammas, _, _, _ = foot_geometry(motion, contact_params(motion))
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
-    feet = FootConstraints(friction_pyramid(motion.terrain.mu, up))
+    feet = FootConstraints(terrain_basis(up), mu=motion.terrain.mu)
     steps = [dyn.step(q[k], v[k], a[k], gammas[k]) for k in range(n)]
 
     rot = motion.base_rotation

@@ -22,6 +22,7 @@ wall, the side of H) and ẑ the terrain normal:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -414,37 +415,76 @@ def touchdown_impact(
 # Friction constraints
 # --------------------------------------------------------------------------------------------
 
-_PYRAMID_TANGENTIAL = np.array(
-    [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]]
-)
-_PYRAMID_NORMAL = np.array([[0.0, 0.0, 1.0]] * 4)
+FRICTION_MODELS = ("pyramid4", "pyramid8", "cone")
+"""Friction models: the book's inscribed four-sided pyramid (B4.54–4.58), eight sides, the exact cone."""
+
+
+def friction_sides(model: str) -> int | None:
+    """Number of faces of a pyramid model (4 or 8), ``None`` for the exact Coulomb cone."""
+    if model not in FRICTION_MODELS:
+        raise ValueError(f"friction model {model!r} is not one of {', '.join(FRICTION_MODELS)}")
+    return None if model == "cone" else int(model.removeprefix("pyramid"))
+
+
+@lru_cache(maxsize=8)
+def friction_face_directions(sides: int) -> tuple[FloatArray, float]:
+    """Unit tangential directions (sides, 2) of the faces of an inscribed pyramid, in (e1, e2)
+    components, and the face distance κ = cos(π/sides) per unit μ.
+
+    Faces come in opposite pairs (−d, +d); for four sides they are ∓e1, ∓e2 (B4.56). A force
+    lies inside the pyramid iff ``d·F_t ≤ μ κ F_n`` for every face d: the polygon's vertices lie
+    on the cone's circle, so the pyramid is inscribed in the cone of half-angle atan μ.
+    """
+    if sides < 4 or sides % 2:
+        raise ValueError(f"friction pyramid: sides must be an even number >= 4, got {sides}")
+    angles = np.pi * np.arange(sides // 2) / (sides // 2)
+    half = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    directions = np.stack([-half, half], axis=1).reshape(sides, 2)
+    directions.flags.writeable = False
+    return directions, float(np.cos(np.pi / sides))
 
 
 def friction_pyramid(
-    mu: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayLike | None = None
+    mu: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayLike | None = None, sides: int = 4
 ) -> FloatArray:
-    """Rows Q of the inscribed four-face friction pyramid for G-frame forces (B4.54–4.58).
+    """Rows Q of the inscribed friction pyramid for G-frame forces (B4.54–4.58).
 
-    ``Q @ F_g >= 0`` (componentwise) iff the force lies inside the pyramid
-    ``|F·e1| <= μ_eff F·n`` and ``|F·e2| <= μ_eff F·n`` with ``μ_eff = μ/√2`` (inscribed in the
-    cone of half-angle atan μ), built on the local normal and the tangents of
-    :func:`terrain_basis`. It implies ``F·n >= 0``. ``mu >= 0``. Shape ``(..., 4, 3)``.
+    ``Q @ F_g >= 0`` (componentwise) iff ``d·F_t <= μ cos(π/sides) F·n`` for every face
+    direction d of :func:`friction_face_directions`; with four sides that is ``|F·e1| <= μ_eff
+    F·n`` and ``|F·e2| <= μ_eff F·n``, ``μ_eff = μ/√2`` (inscribed in the cone of half-angle
+    atan μ), built on the local normal and the tangents of :func:`terrain_basis`. It implies
+    ``F·n >= 0``. ``mu >= 0``. Shape ``(..., sides, 3)``.
     """
     mu = np.asarray(mu, dtype=float)
     if np.any(mu < 0.0):
         raise ValueError(f"friction_pyramid: mu must be >= 0, got {mu}")
-    local = _PYRAMID_TANGENTIAL + (mu / np.sqrt(2.0))[..., None, None] * _PYRAMID_NORMAL
+    directions, kappa = friction_face_directions(sides)
+    local = np.concatenate([-directions, np.broadcast_to(0.0, (sides, 1))], axis=-1)
+    local = local + (mu * kappa)[..., None, None] * np.array([0.0, 0.0, 1.0])
     return local @ np.swapaxes(terrain_basis(normal_g, tangent_g), -1, -2)
 
 
-def required_friction(force_g: ArrayLike, normal_g: ArrayLike) -> FloatArray:
-    """Friction coefficient a force needs in the cone sense, ``|F_t| / F_n`` (∞ if F_n <= 0)."""
+def required_friction(force_g: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayLike | None = None,
+                      sides: int | None = None) -> FloatArray:
+    """Friction coefficient a force needs: ``|F_t| / F_n`` in the cone sense (``sides=None``),
+    or the least μ whose inscribed pyramid of ``sides`` faces holds it, ``max_d d·F_t / (κ F_n)``.
+
+    0 for a zero force, ∞ if F_n <= 0 while F_t ≠ 0.
+    """
     f = np.asarray(force_g, dtype=float)
-    n = _unit(normal_g, "normal_g")
-    f_n = np.sum(f * n, axis=-1)
-    f_t = np.linalg.norm(f - f_n[..., None] * n, axis=-1)
+    if sides is None:
+        n = _unit(normal_g, "normal_g")
+        f_n = np.sum(f * n, axis=-1)
+        f_t = np.linalg.norm(f - f_n[..., None] * n, axis=-1)
+    else:
+        basis = terrain_basis(normal_g, tangent_g)
+        local = np.einsum("...ji,...j->...i", basis, f)
+        directions, kappa = friction_face_directions(sides)
+        f_n = local[..., 2]
+        f_t = np.max(local[..., None, :2] @ directions.T, axis=(-2, -1)) / kappa
     positive = f_n > 0.0
-    return np.where(positive, f_t / np.where(positive, f_n, 1.0), np.inf)[()]
+    ratio = np.where(positive, f_t / np.where(positive, f_n, 1.0), np.where(f_t > 0.0, np.inf, 0.0))
+    return ratio[()]
 
 
 def slip_friction_rows(

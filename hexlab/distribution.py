@@ -1,25 +1,38 @@
-"""Foot-force distribution: the QP that minimises the joint torques (book §4.1.6, spec §8, §13).
+"""Foot-force distribution: the QP that minimises the joint torques (book §4.1.6, App. A.11).
 
 Variables: the force components of the stance feet (G0). Objective ``½ τᵀWτ`` with W = I and
-τ = V + U·F, plus a tiny ridge on F so P is positive definite. Equalities: the six floating-base
-rows of the whole-body Newton–Euler equation (not the book's inconsistent nine). Inequalities:
-the four-sided friction pyramid of each stance foot on its terrain normal (or on G0's Z, the
-book-compatible option), which implies F_n ≥ 0, and the torque limits ±τ_max of the stance legs.
-Swing feet carry exactly zero force; their torques are V and are only checked.
+τ = V + U·F (B4.70–4.71), plus a tiny ridge on F so P is positive definite. Equalities: the six
+floating-base rows of the whole-body Newton–Euler equation (not the book's inconsistent nine of
+BA.232–A.243). Inequalities: contact is unilateral, ``F·n ≥ 0`` on each stance foot's terrain
+normal (B4.61, always hard); friction in the chosen model — the book's inscribed four-sided
+pyramid (B4.54–4.58), an eight-sided one, or the exact Coulomb cone (B4.52) as a second-order
+cone; the torque limits ±τ_max of the stance legs (B4.69). Swing feet carry exactly zero force.
 
-When the QP is infeasible the step is never dropped: a relaxed problem with quadratic slack on
-every friction and torque row is solved instead, the step is marked, and the violated constraint
-is reported with its size and the friction coefficient the step would need.
+A step is solved in up to three stages, never dropped:
+
+1. the problem as stated (feasible step);
+2. if that has no solution: friction, slip and torque rows soft (quadratic slack), balance and
+   ``F·n ≥ 0`` hard — the step is infeasible and the violated rows are named with their size;
+3. if no non-negative normal forces can balance the step at all (the COM or the ZMP outside the
+   support polygon, too few feet), the step is **tipping**: the balance rows become soft too
+   (weighted), and the forces are the physically possible ones closest to balance; the missing
+   force and moment are reported.
+
+:func:`required_mu` gives the least friction coefficient μ* for which a step's problem (same
+feet, same torque limits) is feasible.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
+import daqp
 import numpy as np
 from numpy.typing import NDArray
 from qpsolvers import solve_qp
 
+from hexlab.contact import friction_face_directions, friction_sides
 from hexlab.dynamics import AffineTorques
 from hexlab.robot import JOINT_NAMES
 
@@ -27,110 +40,417 @@ FloatArray = NDArray[np.float64]
 RIDGE = 1e-8
 """Ridge on F (N·m)²/N² that keeps P positive definite when U is rank-deficient."""
 SLACK_WEIGHT = 1e6
-"""Weight of the squared slack in the relaxed problem."""
+"""Weight of the squared slack of a softened friction, slip or torque row (per N² or (N·m)²)."""
+FORCE_BALANCE_WEIGHT = 1e8
+"""Weight of the squared residual of the softened force rows of a tipping step (per N²): above
+:data:`SLACK_WEIGHT`, so the feet still carry the weight and the inertia forces."""
+MOMENT_BALANCE_WEIGHT = 1e4
+"""Weight of the squared residual of the softened moment rows of a tipping step (per (N·m)²):
+below :data:`SLACK_WEIGHT`, so the forces stay (nearly) within friction and torque limits and
+the missing moment, the one a support whose ZMP lies outside cannot give, is what is reported."""
+MU_TOLERANCE = 1e-9
+"""Absolute tolerance of the least friction coefficient μ* of :func:`required_mu`."""
+MU_ITERATIONS = 60
+"""Most iterations of :func:`required_mu` (it converges superlinearly, in a few)."""
+MU_CAP = 1e3
+"""Largest μ* searched for; a step needing more is reported as needing more than this."""
+TOLERANCE = 1e-6
+"""Size (N or N·m) below which a softened row counts as met."""
+
+Model = Literal["pyramid4", "pyramid8", "cone"]
 
 
 @dataclass(frozen=True)
 class FootConstraints:
-    """Per-step constraint data of the feet: friction rows (6, 4, 3) in G0, ``Q·F ≥ 0``, and
-    optional slip equalities (6, 2, 3) with NaN rows for non-slipping feet."""
+    """Per-step contact data of the six feet, G0 components.
 
-    pyramids: FloatArray
+    ``basis`` (6, 3, 3): columns e1, e2, n of each foot's terrain frame (unit normal n); ``mu``
+    the static friction coefficient; ``model`` the friction model; ``slip_rows`` (6, 2, 3)
+    equalities ``S·F = 0`` of feet sliding faster than v_s (NaN rows for the others), which
+    replace those feet's static friction.
+    """
+
+    basis: FloatArray
+    mu: float
+    model: Model = "pyramid4"
     slip_rows: FloatArray | None = None
+
+    def sliding(self, legs: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """Which of ``legs`` slide (carry slip equalities instead of static friction)."""
+        if self.slip_rows is None:
+            return np.zeros(len(legs), dtype=bool)
+        return np.isfinite(self.slip_rows[legs]).all(axis=(1, 2))
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One constraint a step cannot meet: ``kind`` (friction, slip, torque), 1-based ``leg``,
+    ``joint`` for torques, ``size`` by which it is missed (N, or N·m for torques) and, for
+    torques, the torque ``value`` needed (N·m)."""
+
+    kind: str
+    leg: int
+    size: float
+    joint: str | None = None
+    value: float | None = None
+
+    def describe(self, limit: float) -> str:
+        """A one-line description, e.g. ``torque: leg 3 femur needs +7.12 N·m, limit ±6``."""
+        if self.kind == "torque":
+            return f"torque: leg {self.leg} {self.joint} needs {self.value:+.2f} N·m, limit ±{limit:g}"
+        if self.kind == "slip":
+            return f"slip: leg {self.leg} misses its sliding friction μ(v)·F_n by {self.size:.3g} N"
+        return f"friction: leg {self.leg} outside its friction {'cone' if self.kind == 'cone' else 'pyramid'} by {self.size:.3g} N"
+
+
+@dataclass(frozen=True)
+class FrictionNeed:
+    """The least friction coefficient a step needs, ``mu`` (nan where no μ makes it feasible),
+    and forces (6, 3) G0 N that hold the step at that μ (None with nan)."""
+
+    mu: float
+    forces: FloatArray | None
 
 
 @dataclass
 class Distribution:
-    """The solution of one step: forces F (6, 3) G0 N, torques τ (6, 3) N·m, and diagnostics."""
+    """The solution of one step: forces F (6, 3) G0 N, torques τ (6, 3) N·m, and diagnostics.
+
+    ``tipping``: no non-negative normal forces balance the step; ``residual`` (6,) the part of
+    the balance the forces miss (base rows of :class:`~hexlab.dynamics.AffineTorques`: force N,
+    moment N·m about P0, body axes), zero unless tipping. ``friction``: the least μ the step
+    needs in its friction model (:func:`required_mu`), nan where no μ helps.
+    """
 
     forces: FloatArray
     torques: FloatArray
     feasible: bool
-    violations: list[str] = field(default_factory=list)
+    tipping: bool = False
+    residual: FloatArray = field(default_factory=lambda: np.zeros(6))
+    violations: list[Violation] = field(default_factory=list)
+    friction: FrictionNeed = field(default_factory=lambda: FrictionNeed(float("nan"), None))
+
+
+class _Step:
+    """The constraint data of one step restricted to its stance legs (k legs, n = 3k unknowns)."""
+
+    def __init__(self, affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints,
+                 torque_limit: float) -> None:
+        self.legs = np.flatnonzero(stance)
+        k = len(self.legs)
+        self.n = 3 * k
+        self.limit = torque_limit
+        self.u_block = _block_diag(affine.U[self.legs])
+        self.v = affine.V[self.legs].reshape(-1)
+        self.A = affine.A_base[self.legs].transpose(1, 0, 2).reshape(6, self.n)
+        self.b = affine.b_base
+        self.basis = feet.basis[self.legs]  # (k, 3, 3), columns e1, e2, n
+        sliding = feet.sliding(self.legs)
+        self.static = np.flatnonzero(~sliding)  # indices into legs with static friction
+        self.sliding = np.flatnonzero(sliding)
+        self.slip = (_block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k) if len(self.sliding)
+                     else np.zeros((0, self.n)))
+        self.normals = _block_diag(self.basis[:, None, :, 2])  # (k, n): row i is n_i·F_i
+        self.sides = friction_sides(feet.model)
+        static_basis = self.basis[self.static]
+        self._n_static = static_basis[:, :, 2]  # (s, 3)
+        if self.sides is None:
+            self._faces, self.kappa = np.zeros((len(self.static), 0, 3)), 1.0
+        else:
+            directions, self.kappa = friction_face_directions(self.sides)
+            self._faces = np.einsum("fj,sij->sfi", directions, static_basis[:, :, :2])  # (s, sides, 3)
+        self._tangents = np.swapaxes(static_basis[:, :, :2], 1, 2)  # (s, 2, 3)
+
+    # ---- rows ----------------------------------------------------------------------------
+    def friction_rows(self, mu: float) -> FloatArray:
+        """Pyramid rows (|static|·sides, n), ``(d − μκn)·F_i ≤ 0``, of the static-friction feet."""
+        faces = self._faces - mu * self.kappa * self._n_static[:, None, :]
+        return _block_rows(faces, self.static, len(self.legs))
+
+    def cone_rows(self, mu: float) -> FloatArray:
+        """Cone rows (|static|, 3, n): (μ n·F_i, e1·F_i, e2·F_i) must lie in the second-order cone."""
+        blocks = np.concatenate([mu * self._n_static[:, None, :], self._tangents], axis=1)  # (s, 3, 3)
+        return _block_rows(blocks, self.static, len(self.legs)).reshape(len(self.static), 3, self.n)
+
+    def torque_rows(self) -> tuple[FloatArray, FloatArray]:
+        """``±(V + U F) ≤ τ_max`` as (G, h)."""
+        return np.vstack([self.u_block, -self.u_block]), np.concatenate([self.limit - self.v, self.limit + self.v])
+
+    def objective(self) -> tuple[FloatArray, FloatArray]:
+        """``½ FᵀPF + qᵀF`` = ½|τ|² + ridge (up to a constant)."""
+        return self.u_block.T @ self.u_block + RIDGE * np.eye(self.n), self.u_block.T @ self.v
+
+    # ---- friction of given forces ------------------------------------------------------------
+    def loads(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Normal force F_n (N) and tangential measure (N) of each static foot under forces x: the
+        largest face component ``max_d d·F_t / κ`` for a pyramid, ``|F_t|`` for the cone, so that
+        the foot holds at μ iff ``tangential ≤ μ F_n``."""
+        forces = x.reshape(-1, 3)[self.static]
+        normal = np.einsum("si,si->s", self._n_static, forces)
+        if self.sides is None:
+            tangential = np.linalg.norm(np.einsum("sji,si->sj", self._tangents, forces), axis=1)
+        else:
+            tangential = np.einsum("sfi,si->sf", self._faces, forces).max(axis=1) / self.kappa
+        return normal, tangential
+
+    def largest_ratio(self, x: FloatArray) -> float:
+        """The largest friction ratio (μ in the step's model) of the static feet under forces x;
+        a foot carrying less than :data:`TOLERANCE` N is unloaded and needs no friction."""
+        normal, tangential = self.loads(x)
+        loaded = np.linalg.norm(x.reshape(-1, 3)[self.static], axis=1) > TOLERANCE
+        ratio = np.where(normal > 0.0, tangential / np.where(normal > 0.0, normal, 1.0), MU_CAP)
+        return float(min(np.max(ratio[loaded], initial=0.0), MU_CAP))
+
+    # ---- diagnostics -----------------------------------------------------------------------
+    def violations(self, x: FloatArray, mu: float) -> list[Violation]:
+        """Rows of the stated problem that the forces ``x`` (n,) miss by more than TOLERANCE."""
+        found: list[Violation] = []
+        normal, tangential = self.loads(x)
+        excess = (tangential - mu * normal) * self.kappa  # N beyond the nearest face
+        kind = "cone" if self.sides is None else "friction"
+        found += [Violation(kind, int(self.legs[j]) + 1, float(size))
+                  for j, size in zip(self.static, excess) if size > TOLERANCE]
+        if len(self.sliding):
+            off = np.abs(self.slip @ x).reshape(-1, 2).max(axis=1)
+            found += [Violation("slip", int(self.legs[j]) + 1, float(size))
+                      for j, size in zip(self.sliding, off) if size > TOLERANCE]
+        tau = self.v + self.u_block @ x
+        for r in np.flatnonzero(np.abs(tau) > self.limit + TOLERANCE):
+            found.append(Violation("torque", int(self.legs[r // 3]) + 1, float(abs(tau[r]) - self.limit),
+                                   JOINT_NAMES[r % 3], float(tau[r])))
+        return found
 
 
 def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints,
-               torque_limit: float, solver: str = "daqp") -> Distribution:
-    """Solve the torque-minimising distribution of one step (see the module docstring)."""
-    legs = np.flatnonzero(stance)
-    n = 3 * len(legs)
-    U = affine.U[legs]  # (k, 3, 3)
-    V = affine.V[legs].reshape(-1)
-    u_block = _block_diag(U)
-    P = u_block.T @ u_block + RIDGE * np.eye(n)
-    q = u_block.T @ V
-    A = np.concatenate(list(affine.A_base[legs]), axis=1)
-    b = affine.b_base.copy()
-    slipping = [] if feet.slip_rows is None else [
-        j for j, i in enumerate(legs) if np.isfinite(feet.slip_rows[i]).all()]
-    if slipping:
-        A = np.vstack([A, *(_embed(feet.slip_rows[legs[j]], j, n) for j in slipping)])
-        b = np.concatenate([b, np.zeros(2 * len(slipping))])
-    friction = _block_diag(feet.pyramids[legs])  # (4k, n)
-    G = np.vstack([-friction, u_block, -u_block])
-    h = np.concatenate([np.zeros(4 * len(legs)), torque_limit - V, torque_limit + V])
-    x = solve_qp(P, q, G, h, A, b, solver=solver)
-    feasible = x is not None
-    violations: list[str] = []
-    if x is None:
-        x, violations = _relaxed(P, q, G, h, A, b, legs, slipping, torque_limit, V, u_block, solver)
-    forces = np.zeros((6, 3))
-    forces[legs] = x.reshape(-1, 3)
-    torques = affine.V + np.einsum("lij,lj->li", affine.U, forces)
-    return Distribution(forces=forces, torques=torques, feasible=feasible and not violations, violations=violations)
+               torque_limit: float, solver: str = "daqp", zmp_outside: bool = False) -> Distribution:
+    """Solve the torque-minimising force distribution of one step (see the module docstring).
 
+    Args:
+        affine: the step's torque map τ = V + U·F and base balance rows.
+        stance: (6,) which feet are in support.
+        feet: friction model, μ, terrain frames and slip rows of the feet.
+        torque_limit: τ_max (N·m), the same for every joint.
+        solver: dense QP solver of qpsolvers for the pyramid models (the cone uses Clarabel).
+        zmp_outside: the ZMP the motion needs lies outside the support polygon (or the support
+            has fewer than three feet). If the stated problem then has no solution the step is
+            tipping: friction beyond the ground's μ is not used to balance it (on uneven ground a
+            large enough μ could, by squeezing between feet at different heights).
 
-def _relaxed(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
-             legs: NDArray[np.intp], slipping: list[int], torque_limit: float, V: FloatArray,
-             u_block: FloatArray, solver: str) -> tuple[FloatArray, list[str]]:
-    """Soft friction, slip and torque rows: ``G x − s ≤ h``, cost + ½·w·|s|²; name the violations.
-
-    Only the six balance rows stay hard; the slip equalities become two soft inequalities each.
+    Returns:
+        The forces (zero on swing feet), the torques of all legs, the diagnostics and the least
+        friction coefficient the step needs.
     """
-    slip_rows = A[6:]
-    A, b = A[:6], b[:6]
-    G = np.vstack([G, slip_rows, -slip_rows])
-    h = np.concatenate([h, np.zeros(2 * len(slip_rows))])
-    n, m = P.shape[0], G.shape[0]
-    big_p = np.zeros((n + m, n + m))
+    step = _Step(affine, stance, feet, torque_limit)
+    x = _solve_stage(step, feet.mu, solver, soft_limits=False, soft_balance=False)
+    feasible, tipping = x is not None, False
+    if x is None and not zmp_outside:
+        x = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=False)
+    if x is None and not feasible:
+        tipping = True
+        x = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=True)
+        if x is None:  # cannot happen: F = 0 meets every hard row; keep the step, report it whole
+            x = np.zeros(step.n)
+    violations = [] if feasible else step.violations(x, feet.mu)
+    forces = np.zeros((6, 3))
+    forces[step.legs] = x.reshape(-1, 3)
+    torques = affine.V + np.einsum("lij,lj->li", affine.U, forces)
+    residual = step.A @ x - step.b if tipping else np.zeros(6)
+    need = FrictionNeed(float("nan"), None) if tipping else _required(step, forces if feasible else None, solver)
+    return Distribution(forces=forces, torques=torques, feasible=feasible and not violations and not tipping,
+                        tipping=tipping, residual=residual, violations=violations, friction=need)
+
+
+def required_mu(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints, torque_limit: float,
+                model: Model | None = None, start: FloatArray | None = None, solver: str = "daqp") -> FrictionNeed:
+    """The least friction coefficient μ* for which the step's problem is feasible.
+
+    Same feet, slip rows and torque limits as :func:`distribute`, friction in ``model``
+    (default ``feet.model``). μ* minimises the largest friction ratio over the static-friction
+    feet, a quasi-convex problem; it is found by the Dinkelbach-type iteration of Crouzeix,
+    Ferland and Schaible for generalized fractional programs: each iterate solves the linear
+    (or second-order cone) program ``min t`` s.t. ``(d·F_t − λκF_n)/(κF_n') ≤ t`` with F' the
+    previous forces, then sets λ to the largest ratio of its forces; λ decreases to μ* within
+    :data:`MU_TOLERANCE` (in practice two to six programs).
+
+    Args:
+        start: forces (6, 3) that meet every other row of the step (e.g. its feasible optimum),
+            whose ratio starts the iteration; else it starts from the constraints alone.
+
+    Returns:
+        μ* (≥ 0, at most :data:`MU_CAP`) with forces that reach it; ``nan`` where no μ makes the
+        step feasible (it tips, or a torque limit binds whatever the friction).
+    """
+    step = _Step(affine, stance, feet if model is None else _with_model(feet, model), torque_limit)
+    return _required(step, start, solver)
+
+
+def _required(step: _Step, start: FloatArray | None, solver: str) -> FrictionNeed:
+    """:func:`required_mu` on a built step."""
+    if len(step.static) == 0:
+        return FrictionNeed(0.0, np.zeros((6, 3)) if start is None else start)
+    program = _FractionalProgram(step, solver)
+    previous = None if start is None else start[step.legs].reshape(-1)
+    lam = MU_CAP if previous is None else step.largest_ratio(previous)
+    for _ in range(MU_ITERATIONS):
+        solved = program.solve(lam, _ratio_scale(step, previous))
+        if solved is None:
+            return FrictionNeed(float("nan"), None)
+        x, t = solved
+        if t >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
+            break
+        lam, previous = step.largest_ratio(x), x
+    forces = np.zeros((6, 3))
+    forces[step.legs] = (x if previous is None else previous).reshape(-1, 3)
+    return FrictionNeed(float(lam), forces)
+
+
+def _with_model(feet: FootConstraints, model: Model) -> FootConstraints:
+    return FootConstraints(basis=feet.basis, mu=feet.mu, model=model, slip_rows=feet.slip_rows)
+
+
+def _ratio_scale(step: _Step, previous: FloatArray | None) -> FloatArray:
+    """κ·F_n' of each static foot (N), floored so an unloaded foot keeps a usable row."""
+    if previous is None:
+        return np.full(len(step.static), step.kappa)
+    floor = max(1e-3 * float(np.abs(step.b[:3]).max()) / len(step.legs), 1e-6)
+    return step.kappa * np.maximum(step.normals[step.static] @ previous, floor)
+
+
+class _FractionalProgram:
+    """``min t`` over (F, t) s.t. the step's friction rows at λ relaxed by ``scale·t``,
+    ``t ≥ −λ − 1``, and every other row of the step hard; one per :func:`required_mu` call, so
+    the rows that do not depend on λ are built once."""
+
+    def __init__(self, step: _Step, solver: str) -> None:
+        self.step, self.solver = step, solver
+        n = step.n
+        g_tau, h_tau = step.torque_rows()
+        fixed = np.vstack([g_tau, -step.normals, np.zeros((1, n))])
+        self.G = np.hstack([fixed, np.zeros((len(fixed), 1))])
+        self.G[-1, n] = -1.0
+        self.h = np.concatenate([h_tau, np.zeros(len(step.legs)), [0.0]])
+        A = np.vstack([step.A, step.slip])
+        self.A = np.hstack([A, np.zeros((len(A), 1))])
+        self.b = np.concatenate([step.b, np.zeros(len(step.slip))])
+        self.P = 1e-10 * np.eye(n + 1)
+        self.q = np.zeros(n + 1)
+        self.q[n] = 1.0
+
+    def solve(self, lam: float, scale: FloatArray) -> tuple[FloatArray, float] | None:
+        """(F, t) at λ with the row scales (N), or None if no forces meet the other rows."""
+        step, n = self.step, self.step.n
+        self.h[-1] = lam + 1.0
+        if step.sides is None:
+            cones = np.concatenate([step.cone_rows(lam), np.zeros((len(step.static), 3, 1))], axis=2)
+            cones[:, 0, n] = scale
+            x = _clarabel(self.P, self.q, self.G, self.h, self.A, self.b, cones)
+        else:
+            rows = np.hstack([step.friction_rows(lam), -np.repeat(scale, step.sides)[:, None]])
+            x = _qp(self.P, self.q, np.vstack([self.G, rows]), np.concatenate([self.h, np.zeros(len(rows))]),
+                    self.A, self.b, self.solver)
+        return None if x is None else (x[:n], float(x[n]))
+
+
+def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_balance: bool) -> FloatArray | None:
+    """One stage of :func:`distribute`: the stated problem, or with friction, slip and torque
+    rows soft (``soft_limits``), and the balance rows soft too (``soft_balance``)."""
+    n = step.n
+    P, q = step.objective()
+    g_tau, h_tau = step.torque_rows()
+    hard_g, hard_h = [-step.normals], [np.zeros(len(step.legs))]
+    soft_g: list[FloatArray] = []
+    soft_h: list[FloatArray] = []
+    (soft_g if soft_limits else hard_g).append(g_tau)
+    (soft_h if soft_limits else hard_h).append(h_tau)
+    cones = step.cone_rows(mu) if step.sides is None else np.zeros((0, 3, n))
+    if step.sides is not None:
+        (soft_g if soft_limits else hard_g).append(step.friction_rows(mu))
+        (soft_h if soft_limits else hard_h).append(np.zeros(len(step.static) * step.sides))
+    A, b = step.A, step.b
+    if soft_balance:
+        weights = np.array([FORCE_BALANCE_WEIGHT] * 3 + [MOMENT_BALANCE_WEIGHT] * 3)
+        P = P + step.A.T @ (weights[:, None] * step.A)
+        q = q - step.A.T @ (weights * step.b)
+        A, b = np.zeros((0, n)), np.zeros(0)
+    if len(step.slip):
+        if soft_limits:
+            P = P + SLACK_WEIGHT * step.slip.T @ step.slip
+        else:
+            A, b = np.vstack([A, step.slip]), np.concatenate([b, np.zeros(len(step.slip))])
+    # slack columns: one per soft linear row, one per soft cone
+    m = sum(len(g) for g in soft_g)
+    c = len(cones) if soft_limits else 0
+    size = n + m + c
+    big_p = np.zeros((size, size))
     big_p[:n, :n] = P
-    big_p[n:, n:] = SLACK_WEIGHT * np.eye(m)
-    big_q = np.concatenate([q, np.zeros(m)])
-    big_g = np.hstack([G, -np.eye(m)])
-    big_a = np.hstack([A, np.zeros((A.shape[0], m))])
-    x = solve_qp(big_p, big_q, big_g, h, big_a, b, solver=solver)
-    if x is None:  # the balance itself cannot be met with these feet (e.g. collinear support)
-        return np.linalg.lstsq(A, b, rcond=None)[0], ["balance: the stance feet cannot carry the robot"]
-    forces = x[:n]
-    violations = []
-    slack = G @ forces - h
-    k = len(legs)
-    friction = slack[: 4 * k].reshape(k, 4).max(axis=1)
-    for j, leg in enumerate(legs):
-        if friction[j] > 1e-6:
-            violations.append(f"friction: leg {leg + 1} outside its friction pyramid by {friction[j]:.3g} N")
-    if slipping:
-        off = np.abs(slip_rows @ forces).reshape(-1, 2).max(axis=1)
-        for j, size in zip(slipping, off):
-            if size > 1e-6:
-                violations.append(f"slip: leg {legs[j] + 1} misses its sliding friction μ(v)·F_n by {size:.3g} N")
-    tau = V + u_block @ forces
-    for r in np.flatnonzero(np.abs(tau) > torque_limit + 1e-6):
-        leg, joint = legs[r // 3] + 1, JOINT_NAMES[r % 3]
-        violations.append(f"torque: leg {leg} {joint} needs {tau[r]:+.2f} N·m, limit ±{torque_limit:g}")
-    return forces, violations or ["infeasible: the QP has no solution (solver)"]
+    big_p[n:, n:] = SLACK_WEIGHT * np.eye(m + c)
+    big_q = np.concatenate([q, np.zeros(m + c)])
+    rows = [np.hstack([g, np.zeros((len(g), m + c))]) for g in hard_g]
+    if m:
+        rows.append(np.hstack([np.vstack(soft_g), -np.eye(m), np.zeros((m, c))]))
+    G = np.vstack(rows)
+    h = np.concatenate(hard_h + soft_h)
+    big_a = np.hstack([A, np.zeros((len(A), m + c))])
+    if step.sides is None:
+        big_cones = np.concatenate([cones, np.zeros((len(cones), 3, m + c))], axis=2)
+        for r in range(c):
+            big_cones[r, 0, n + m + r] = 1.0
+        x = _clarabel(big_p, big_q, G, h, big_a, b, big_cones)
+    else:
+        x = _qp(big_p, big_q, G, h, big_a, b, solver)
+    return None if x is None else x[:n]
+
+
+def _qp(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
+        solver: str) -> FloatArray | None:
+    """``min ½xᵀPx + qᵀx`` s.t. ``Gx ≤ h``, ``Ax = b`` with a dense solver (None if infeasible).
+
+    daqp is called directly (equalities as rows of sense 5): the problems are small and solved
+    many times per run, and qpsolvers' conversions and checks would cost twice the solve.
+    """
+    if solver != "daqp":
+        return solve_qp(P, q, G, h, A if len(A) else None, b if len(A) else None, solver=solver)
+    matrix = np.vstack([A, G]) if len(A) else G
+    upper = np.concatenate([b, h])
+    lower = np.concatenate([b, np.full(len(h), -1e30)])
+    sense = np.zeros(len(upper), dtype=np.int32)
+    sense[:len(b)] = 5
+    x, _, exitflag, _ = daqp.solve(P, q, matrix, upper, lower, sense)
+    return np.asarray(x) if exitflag >= 1 else None
+
+
+def _clarabel(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
+              cones: FloatArray) -> FloatArray | None:
+    """As :func:`_qp` plus second-order cones ``cones[c] @ x ∈ SOC³`` (first row the bound),
+    solved by Clarabel (interior point)."""
+    import clarabel
+    from scipy import sparse
+
+    n = P.shape[0]
+    matrix = sparse.csc_matrix(np.vstack([A.reshape(-1, n), G, -cones.reshape(-1, n)]))
+    rhs = np.concatenate([b, h, np.zeros(3 * len(cones))])
+    kinds = [clarabel.ZeroConeT(len(b)), clarabel.NonnegativeConeT(len(h))]
+    kinds += [clarabel.SecondOrderConeT(3) for _ in range(len(cones))]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solution = clarabel.DefaultSolver(sparse.triu(sparse.csc_matrix(P)).tocsc(), q, matrix, rhs, kinds,
+                                      settings).solve()
+    if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+        return None
+    return np.asarray(solution.x)
 
 
 def _block_diag(blocks: FloatArray) -> FloatArray:
     """Block-diagonal matrix of ``blocks`` (k, r, c) → (k·r, k·c)."""
     k, r, c = blocks.shape
-    out = np.zeros((k * r, k * c))
-    for j in range(k):
-        out[j * r:(j + 1) * r, j * c:(j + 1) * c] = blocks[j]
-    return out
+    out = np.zeros((k, r, k, c))
+    out[np.arange(k), :, np.arange(k), :] = blocks
+    return out.reshape(k * r, k * c)
 
 
-def _embed(rows: FloatArray, index: int, n: int) -> FloatArray:
-    out = np.zeros((rows.shape[0], n))
-    out[:, 3 * index:3 * index + 3] = rows
-    return out
+def _block_rows(blocks: FloatArray, feet: NDArray[np.intp], k: int) -> FloatArray:
+    """Rows (len(feet)·r, 3k) that apply ``blocks[j]`` (r, 3) to the force of foot ``feet[j]``."""
+    s, r, _ = blocks.shape
+    out = np.zeros((s, r, k, 3))
+    out[np.arange(s), :, feet, :] = blocks
+    return out.reshape(s * r, 3 * k)

@@ -7,7 +7,6 @@ the dynamics summary keys and the per-step diagnostics.
 
 from __future__ import annotations
 
-from collections import Counter
 from functools import lru_cache
 from typing import Any
 
@@ -16,19 +15,19 @@ from numpy.typing import NDArray
 
 from hexlab.contact import (
     ContactParams,
-    required_friction,
     contact_arm,
     friction_coefficient,
-    friction_pyramid,
     moment_map,
+    required_friction,
+    terrain_basis,
     pad_tilt,
     footpad_geometry,
     impact_direction,
     slip_friction_rows,
     touchdown_impact,
 )
-from hexlab.distribution import FootConstraints, distribute
-from hexlab.dynamics import InverseDynamics
+from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute, required_mu
+from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.energy import summarise_energy, total_power
 from hexlab.frames import matrix_to_quaternion
 from hexlab.kinematics import leg_chain
@@ -36,7 +35,7 @@ from hexlab.model import RobotModel, build_model
 from hexlab.planner import MotionPlan
 from hexlab.results import joint_columns, leg_columns
 from hexlab.robot import GRAVITY, JOINT_NAMES, Robot
-from hexlab.stability import margins_over_time, zmp_from_wrench
+from hexlab.stability import margins_over_time, polygon_margin, zmp_from_wrench
 
 FloatArray = NDArray[np.float64]
 IMPACT_SPEED_CAP = 1e-5
@@ -109,46 +108,62 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     gammas, normals_g, delta, s_hat = foot_geometry(motion, params)
 
     if scenario.dynamics.friction_frame == "terrain":
-        pyramids = friction_pyramid(terrain.mu, normals_g) @ world.T
-        normals_w = normals_g @ world.T
+        basis = world @ terrain_basis(normals_g)
     else:
-        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), normals_g.shape)
-        pyramids, normals_w = friction_pyramid(terrain.mu, up), up
+        basis = np.broadcast_to(terrain_basis(np.array([0.0, 0.0, 1.0])), (n, 6, 3, 3))
     slip_rows = _slip_rows(motion, params, normals_g, world)
+    model = scenario.dynamics.friction_model
+    solver = scenario.dynamics.solver
+    limit = robot.torque_limit
+
+    steps = [dyn.step(q[k], v[k], a[k], gammas[k]) for k in range(n)]
+    com = np.array([s.com for s in steps])
+    centroidal = np.array([s.centroidal for s in steps])  # momenta about the COM (pinocchio)
+    linear = centroidal[:, :3]
+    angular_o = np.cross(com, linear) + centroidal[:, 3:]
+    ground = np.where(motion.contact, motion.feet[..., 2], 0.0).sum(1) / motion.contact.sum(1)
+    zmp_xy = required_zmp(com, np.array([s.centroidal_rate for s in steps]), robot.mass, ground)
+    margins = margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, GRAVITY)
 
     forces = np.zeros((n, 6, 3))
     torques = np.zeros((n, 6, 3))
     feasible = np.ones(n, dtype=bool)
-    com, centroidal = np.zeros((n, 3)), np.zeros((n, 6))
-    affine_v, affine_u = np.zeros((n, 6, 3)), np.zeros((n, 6, 3, 3))
-    problems: Counter[str] = Counter()
-    first_problem: dict[str, float] = {}
+    tipping = np.zeros(n, dtype=bool)
+    residual = np.zeros((n, 6))
+    mu_required = np.zeros(n)
+    feet_of: list[FootConstraints] = []
+    holding: list[FloatArray | None] = []
+    problems = _Problems(motion.t, limit)
     base_residual = np.zeros(n)
-    limit = robot.torque_limit
-    for k in range(n):
+    for k, step in enumerate(steps):
         stance = motion.contact[k]
-        step = dyn.step(q[k], v[k], a[k], gammas[k])
-        affine_v[k], affine_u[k] = step.V, step.U
-        feet = FootConstraints(pyramids=pyramids[k], slip_rows=None if slip_rows is None else slip_rows[k])
-        dist = distribute(step, stance, feet, limit, scenario.dynamics.solver)
+        feet = FootConstraints(basis=basis[k], mu=terrain.mu, model=model,
+                               slip_rows=None if slip_rows is None else slip_rows[k])
+        dist = distribute(step, stance, feet, limit, solver, zmp_outside=bool(margins["zmp_margin_m"][k] < 0.0))
         forces[k], torques[k] = dist.forces, dist.torques
-        feasible[k] = dist.feasible
-        for text in dist.violations:
-            key = text.split(" by ")[0].split(" needs ")[0]
-            problems[key] += 1
-            first_problem.setdefault(key, float(motion.t[k]))
-        swing_over = np.abs(dist.torques[~stance]) > limit + 1e-9
-        if swing_over.any():
-            leg = int(np.flatnonzero(~stance)[np.argwhere(swing_over)[0, 0]]) + 1
-            key = f"torque: swinging leg {leg} exceeds ±{limit:g} N·m"
-            problems[key] += 1
-            first_problem.setdefault(key, float(motion.t[k]))
+        feasible[k], tipping[k], residual[k] = dist.feasible, dist.tipping, dist.residual
+        problems.add(k, dist.violations)
+        for leg, joint in zip(*np.nonzero((np.abs(dist.torques) > limit + TOLERANCE) & ~stance[:, None])):
+            value = float(dist.torques[leg, joint])
+            problems.add(k, [Violation("torque", int(leg) + 1, abs(value) - limit, JOINT_NAMES[joint], value)])
             feasible[k] = False
-        base_residual[k] = np.abs(np.einsum("lij,lj->i", step.A_base[stance], dist.forces[stance]) - step.b_base).max()
-        com[k], centroidal[k] = step.com, step.centroidal  # momenta about the COM (pinocchio)
+        mu_required[k] = dist.friction.mu
+        holding.append(dist.friction.forces)
+        base_residual[k] = np.abs(np.einsum("lij,lj->i", step.A_base[stance], dist.forces[stance])
+                                  - step.b_base - dist.residual).max()
+        feet_of.append(feet)
 
+    smooth_tau_max = float(np.abs(torques).max())
+    impact_tau_max = None
     if scenario.dynamics.impact == "superpose":
-        _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, affine_v, affine_u)
+        landing = _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, steps)
+        impact_tau_max = float(np.abs(torques[landing]).max()) if landing.any() else 0.0
+        for k in np.flatnonzero(landing):
+            for leg, joint in zip(*np.nonzero(np.abs(torques[k]) > limit + TOLERANCE)):
+                value = float(torques[k, leg, joint])
+                problems.add(int(k), [Violation("impact torque", int(leg) + 1, abs(value) - limit,
+                                                JOINT_NAMES[joint], value)])
+                feasible[k] = False
 
     tau = torques.reshape(n, 18)
     qd = motion.qd.reshape(n, 18)
@@ -160,42 +175,163 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     series.update(zip(leg_columns("f"), forces.reshape(n, 18).T))
     series.update(zip(joint_columns("tau"), tau.T))
     series["power_W"] = power
-    linear = centroidal[:, :3]
-    angular_o = np.cross(com, linear) + centroidal[:, 3:]
-    moments = np.cross(motion.feet, forces) + np.einsum("nlij,nlj->nli", gammas, forces)
-    ground = np.where(motion.contact, motion.feet[..., 2], 0.0).sum(1) / motion.contact.sum(1)
-    zmp_xy = zmp_from_wrench(forces.sum(1), moments.sum(1), ground)
-    mu_all = required_friction(forces, normals_w)
-    mu_required = np.where(motion.contact, mu_all, 0.0).max(axis=1)
-    series.update(margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, GRAVITY))
+    series.update(margins)
     series["zmp_x"], series["zmp_y"] = zmp_xy.T
     series["mu_required"] = mu_required
     series["feasible"] = feasible.astype(np.int8)
+    series["tipping"] = tipping.astype(np.int8)
+    series["unbalanced_force_N"] = np.linalg.norm(residual[:, :3], axis=1)
+    series["unbalanced_moment_Nm"] = np.linalg.norm(residual[:, 3:], axis=1)
 
+    cone_max = mu_required_max = _run_mu(mu_required)
+    if model != "cone" and mu_required_max is not None:
+        cone_max = _cone_mu_max(steps, motion.contact, feet_of, limit, holding, solver)
+    edges = tipping_edges(motion, tipping, zmp_xy, residual)
+    warnings = problems.warnings()
+    warnings += [_tipping_warning(edge, n) for edge in edges]
+    if mu_required_max is not None and mu_required_max > terrain.mu + MU_TOLERANCE:
+        warnings.append(f"friction: the run needs μ ≥ {mu_required_max:.4g} in the {_MODEL_WORDS[model]} "
+                        f"(μ ≥ {cone_max:.4g} in the exact cone); the ground has μ = {terrain.mu:g}")
+    elif mu_required_max is None and not feasible.all():
+        warnings.append(f"friction: no friction coefficient makes the run feasible: {_unhelped(tipping, mu_required)}")
     sum_fz = forces[..., 2].sum(axis=1)
-    warnings = [f"{key} at {count} of {n} steps (first at t = {first_problem[key]:.2f} s)"
-                for key, count in problems.items()]
-    if not feasible.all() and mu_required.max() > terrain.mu / np.sqrt(2.0):
-        warnings.append(f"friction: the run needs μ ≥ {mu_required.max():.3f} (cone sense), the ground has μ = "
-                        f"{terrain.mu:g} (inscribed pyramid μ/√2 = {terrain.mu / np.sqrt(2.0):.3f})")
     summary: dict[str, Any] = {
         "feasible": bool(feasible.all()),
         "infeasible_steps": int((~feasible).sum()),
+        "tipping_steps": int(tipping.sum()),
+        "tipping_first_s": float(motion.t[np.argmax(tipping)]) if tipping.any() else None,
+        "tipping_edges": edges,
         "warnings": warnings,
         "P_av_W": energy.P_av_W,
         "energy_J": energy.energy_J,
         "E_s": energy.E_s,
         "energy_per_cycle_J": [float(e) for e in energy.per_cycle_J],
         "regeneration": rule,
-        "tau_max_Nm": float(np.abs(torques).max()),
+        "friction_model": model,
+        "tau_max_Nm": smooth_tau_max,
+        "tau_impact_max_Nm": impact_tau_max,
         "tau_max_by_joint_Nm": {name: float(np.abs(torques[..., j]).max()) for j, name in enumerate(JOINT_NAMES)},
         "dgsm_min": float(series["dgsm"].min()),
         "zmp_margin_min_m": float(series["zmp_margin_m"].min()),
-        "mu_required_max": float(mu_required.max()),
+        "mu_required_max": mu_required_max,
+        "mu_required_cone_max": cone_max,
+        "unbalanced_force_max_N": float(series["unbalanced_force_N"].max()),
+        "unbalanced_moment_max_Nm": float(series["unbalanced_moment_Nm"].max()),
         "sum_fz_N": {"min": float(sum_fz.min()), "mean": float(sum_fz.mean()), "max": float(sum_fz.max())},
         "base_residual_max": float(base_residual.max()),
     }
     return series, summary, {"forces": forces, "torques": torques, "gammas": gammas}
+
+
+_MODEL_WORDS = {"pyramid4": "four-sided pyramid", "pyramid8": "eight-sided pyramid", "cone": "exact cone"}
+
+
+def required_zmp(com: FloatArray, centroidal_rate: FloatArray, mass: float, ground: FloatArray) -> FloatArray:
+    """ZMP (n, 2) of the ground wrench the motion needs, on the plane ``z = ground`` (G0, m).
+
+    The contact forces must supply ``F = ṗ − m g`` and, about the COM, ``ṁ_G = k̇_G`` (pinocchio's
+    centroidal momentum rate, world axes). Equal to the ZMP of the solved foot forces wherever
+    they balance the step, and still defined where they cannot (a tipping step, whose ZMP lies
+    outside the support polygon).
+    """
+    force = centroidal_rate[:, :3] + np.array([0.0, 0.0, mass * GRAVITY])
+    moment_o = np.cross(com, force) + centroidal_rate[:, 3:]
+    return zmp_from_wrench(force, moment_o, ground)
+
+
+def tipping_edges(motion: MotionPlan, tipping: NDArray[np.bool_], zmp_xy: FloatArray,
+                  residual: FloatArray) -> list[dict[str, Any]]:
+    """The support edges a tipping run would tip over: per edge (the legs of the support-polygon
+    edge the needed ZMP lies furthest beyond; all stance legs for a support of fewer than three
+    feet) the number of steps, the first time (s), how far outside the ZMP lies (m) and the
+    largest unbalanced force (N) and moment (N·m)."""
+    found: dict[tuple[int, ...], dict[str, Any]] = {}
+    for k in np.flatnonzero(tipping):
+        legs = np.flatnonzero(motion.contact[k])
+        margin = polygon_margin(zmp_xy[k], motion.feet[k, legs]) if np.isfinite(zmp_xy[k]).all() else None
+        if margin is None or margin.degenerate:
+            key, outside = tuple(int(i) + 1 for i in legs), None
+        else:
+            a, b = margin.edge_vertices()
+            key, outside = (int(legs[a]) + 1, int(legs[b]) + 1), -margin.value
+        entry = found.setdefault(key, {"legs": list(key), "steps": 0, "first_s": float(motion.t[k]),
+                                       "zmp_outside_m": None, "unbalanced_force_N": 0.0,
+                                       "unbalanced_moment_Nm": 0.0})
+        entry["steps"] += 1
+        entry["unbalanced_force_N"] = max(entry["unbalanced_force_N"], float(np.linalg.norm(residual[k, :3])))
+        entry["unbalanced_moment_Nm"] = max(entry["unbalanced_moment_Nm"], float(np.linalg.norm(residual[k, 3:])))
+        if outside is not None:
+            entry["zmp_outside_m"] = max(outside, entry["zmp_outside_m"] or -np.inf)
+    return list(found.values())
+
+
+def _tipping_warning(edge: dict[str, Any], n: int) -> str:
+    legs = "–".join(str(leg) for leg in edge["legs"])
+    where = f"over the support edge of legs {legs}" if len(edge["legs"]) == 2 else f"on legs {legs} alone"
+    outside = "" if edge["zmp_outside_m"] is None else f", ZMP up to {edge['zmp_outside_m'] * 1e3:.1f} mm outside"
+    return (f"tipping: the robot would tip {where} at t = {edge['first_s']:.2f} s: no pushing foot forces balance "
+            f"{edge['steps']} of {n} steps (up to {edge['unbalanced_force_N']:.3g} N and "
+            f"{edge['unbalanced_moment_Nm']:.3g} N·m missing{outside})")
+
+
+def _run_mu(mu_required: FloatArray) -> float | None:
+    """The run's μ needed: the largest step value, or None where some step no μ helps."""
+    return None if np.isnan(mu_required).any() else float(mu_required.max())
+
+
+def _unhelped(tipping: NDArray[np.bool_], mu_required: FloatArray) -> str:
+    torque = np.isnan(mu_required) & ~tipping
+    parts = []
+    if tipping.any():
+        parts.append(f"{int(tipping.sum())} steps tip (no pushing forces balance them)")
+    if torque.any():
+        parts.append(f"at {int(torque.sum())} steps a torque limit binds whatever the friction")
+    return "; ".join(parts)
+
+
+def _cone_mu_max(steps: list[AffineTorques], contact: NDArray[np.bool_], feet: list[FootConstraints],
+                 limit: float, holding: list[FloatArray | None], solver: str) -> float:
+    """The run's μ needed in the exact cone. Each step's forces that hold it in the pyramid at
+    its μ* are cone-feasible at their cone ratio, an upper bound of the step's cone μ*; steps
+    are solved as cone programs in the order of that bound, until it falls below the best."""
+    bounds = np.array([float(np.max(required_friction(f[contact[k]], feet[k].basis[contact[k], :, 2]), initial=0.0))
+                       for k, f in enumerate(holding)])
+    best = 0.0
+    for k in np.argsort(-bounds):
+        if bounds[k] <= best:
+            break
+        best = max(best, required_mu(steps[k], contact[k], feet[k], limit, model="cone", start=holding[k],
+                                     solver=solver).mu)
+    return float(best)
+
+
+class _Problems:
+    """Violations gathered over a run: per constraint (kind, leg, joint) the steps, the first
+    time and the worst size, as one warning line each."""
+
+    def __init__(self, t: FloatArray, limit: float) -> None:
+        self.t, self.limit = t, limit
+        self.found: dict[tuple[str, int, str | None], list[Any]] = {}
+
+    def add(self, k: int, violations: list[Violation]) -> None:
+        for v in violations:
+            entry = self.found.setdefault((v.kind, v.leg, v.joint), [0, float(self.t[k]), v, float(self.t[k])])
+            entry[0] += 1
+            if v.size > entry[2].size:
+                entry[2], entry[3] = v, float(self.t[k])
+
+    def warnings(self) -> list[str]:
+        n = len(self.t)
+        lines = []
+        for (kind, leg, joint), (count, first, worst, at) in self.found.items():
+            if kind in ("torque", "impact torque"):
+                what = f"{kind}: leg {leg} {joint} exceeds ±{self.limit:g} N·m"
+                size = f"worst {worst.value:+.2f} N·m at t = {at:.2f} s"
+            else:
+                what = worst.describe(self.limit).split(" by ")[0]
+                size = f"worst by {worst.size:.3g} N at t = {at:.2f} s"
+            lines.append(f"{what} at {count} of {n} steps (first at t = {first:.2f} s, {size})")
+        return lines
 
 
 def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, world: FloatArray) -> FloatArray | None:
@@ -214,8 +350,9 @@ def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
 
 def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, delta: FloatArray,
                        s_hat: FloatArray, world: FloatArray, forces: FloatArray, torques: FloatArray,
-                       affine_v: FloatArray, affine_u: FloatArray) -> None:
-    """Add the compliant touchdown impact (B4.21, B4.35) on top of the distribution (spec §13 A6).
+                       steps: list[AffineTorques]) -> NDArray[np.bool_]:
+    """Add the compliant touchdown impact (B4.21, B4.35) on top of the distribution; returns the
+    touchdown samples (n,) it changed.
 
     At a touchdown sample the penetration is p and its rate the descent speed of the last swing
     samples along the terrain normal, capped at :data:`IMPACT_SPEED_CAP`; the landing leg's
@@ -223,6 +360,7 @@ def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: Flo
     """
     contact = motion.contact
     feet_g = motion.feet @ world
+    landing = np.zeros(len(motion.t), dtype=bool)
     for k in range(2, len(motion.t)):
         for leg in np.flatnonzero(contact[k] & ~contact[k - 1]):
             descent = float((feet_g[k - 2, leg] - feet_g[k - 1, leg]) @ normals_g[k, leg]) / (motion.t[k - 1] - motion.t[k - 2])
@@ -230,4 +368,6 @@ def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: Flo
             chi = footpad_geometry(delta[k, leg], params).chi
             direction = impact_direction(chi, s_hat[k, leg], normal_g=normals_g[k, leg])
             forces[k, leg] += world @ touchdown_impact(speed, params, chi, direction)
-            torques[k, leg] = affine_v[k, leg] + affine_u[k, leg] @ forces[k, leg]
+            torques[k, leg] = steps[k].V[leg] + steps[k].U[leg] @ forces[k, leg]
+            landing[k] = True
+    return landing

@@ -185,7 +185,10 @@ class ContactSection(Section):
 class DynamicsSection(Section):
     """Options of the inverse dynamics, the QP and the energy measure."""
 
-    friction_frame: Literal["terrain", "G0"] = Field("terrain", description="pyramid on the terrain normal, or on G0's Z (book-compatible)")
+    friction_frame: Literal["terrain", "G0"] = Field("terrain", description="friction on the terrain normal, or on G0's Z (book-compatible)")
+    friction_model: Literal["pyramid4", "pyramid8", "cone"] = Field(
+        "pyramid4", description="pyramid4: the book's inscribed four-sided pyramid (B4.54–4.58); pyramid8: eight "
+        "sides, closer to the cone; cone: the exact Coulomb cone |F_t| ≤ μ F_n (second-order cone, Clarabel)")
     impact: Literal["off", "superpose"] = Field("off", description="superpose the touchdown impact force (spec §13 A6)")
     regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts")
     solver: Literal["daqp", "quadprog"] = Field("daqp", description="dense QP solver (qpsolvers)")

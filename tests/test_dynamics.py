@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from hexlab import presets
-from hexlab.contact import friction_pyramid
+from hexlab.contact import terrain_basis
 from hexlab.distribution import FootConstraints, distribute
 from hexlab.dynamics import InverseDynamics, force_to_generalized
 from hexlab.kinematics import inverse_kinematics
@@ -46,7 +46,7 @@ def test_static_stance_balances_the_weight_and_matches_gravity_torques(robot: Ro
     step = dyn.step(config, zero, zero, np.zeros((6, 3, 3)))
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
     stance = np.ones(6, dtype=bool)
-    dist = distribute(step, stance, FootConstraints(friction_pyramid(0.3, up)), 6.0)
+    dist = distribute(step, stance, FootConstraints(terrain_basis(up), mu=0.3), 6.0)
     assert dist.feasible
     np.testing.assert_allclose(dist.forces.sum(axis=0), [0.0, 0.0, robot.mass * GRAVITY], atol=1e-7)
     # second route: pinocchio's static torque with the same foot forces as external forces
@@ -79,7 +79,7 @@ def test_qp_optimum_is_invariant_to_the_book_torque_sign(robot: Robot, robot_mod
     flipped = type(step)(V=-step.V, U=-step.U, A_base=step.A_base, b_base=step.b_base, com=step.com,
                          centroidal=step.centroidal, centroidal_rate=step.centroidal_rate)
     up = np.broadcast_to([0.0, 0.0, 1.0], (6, 3))
-    feet = FootConstraints(friction_pyramid(0.3, up))
+    feet = FootConstraints(terrain_basis(up), mu=0.3)
     a = distribute(step, np.ones(6, bool), feet, 6.0)
     b = distribute(flipped, np.ones(6, bool), feet, 6.0)
     np.testing.assert_allclose(a.forces, b.forces, atol=1e-6)
@@ -97,10 +97,21 @@ def test_every_step_balances_and_respects_or_marks_constraints(runs: dict[str, R
     rm_data = InverseDynamics(__import__("hexlab.pipeline", fromlist=["robot_model"]).robot_model(motion.robot))
     from hexlab.pipeline import pinocchio_states
     q, v, a = pinocchio_states(rm_data.rm, motion)
-    for k in range(0, len(motion.t), 7):
+    tipping = s["tipping"].astype(bool)
+    for k in list(range(0, len(motion.t), 7)) + list(np.flatnonzero(tipping)):
         pin.centerOfMass(rm_data.model, rm_data.data, q[k], v[k], a[k])
         expected = motion.robot.mass * (rm_data.data.acom[0] - np.array([0, 0, -GRAVITY]))
-        np.testing.assert_allclose(forces[k].sum(axis=0), expected, atol=1e-6)
+        # a tipping step misses exactly its reported unbalanced force and moment (norms: frame-free)
+        missing = np.linalg.norm(forces[k].sum(axis=0) - expected)
+        assert missing == pytest.approx(s["unbalanced_force_N"][k], abs=1e-6)
+        pin.computeCentroidalMomentumTimeVariation(rm_data.model, rm_data.data, q[k], v[k], a[k])
+        p0 = motion.base_position[k]
+        needed = np.cross(rm_data.data.com[0] - p0, expected) + rm_data.data.dhg.angular
+        lever = motion.feet[k] - p0
+        given = (np.cross(lever, forces[k]) + np.einsum("lij,lj->li", result.extras["gammas"][k], forces[k])).sum(0)
+        assert np.linalg.norm(given - needed) == pytest.approx(s["unbalanced_moment_Nm"][k], abs=1e-6)
+        assert (np.linalg.norm(given - needed) > 1e-3) == tipping[k]
+    assert np.all(forces[..., 2][contact] >= -1e-9)  # contact is unilateral on every step, feasible or not
     feasible = s["feasible"].astype(bool)
     tau = result.extras["torques"]
     assert np.all(np.abs(tau[feasible]) <= motion.robot.torque_limit + 1e-6)
@@ -122,6 +133,7 @@ def test_book_331_weight_torques_and_power(runs: dict[str, Result]) -> None:
     # analogue of the book's touchdown spikes); outside those transients it is the weight ± 1 %.
     plan = result.extras["plan"]
     quiet = np.abs(plan.feet_acceleration[..., 2]).max(axis=1) < 1e-9
+    quiet &= s["tipping"] == 0  # tipping steps miss part of the balance (tested above)
     assert quiet.mean() > 0.5
     np.testing.assert_allclose(sum_fz[quiet], 65.73, rtol=0.01)
     assert sum_fz.mean() == pytest.approx(65.727, rel=1e-3)

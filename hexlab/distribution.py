@@ -54,6 +54,8 @@ MU_ITERATIONS = 60
 """Most iterations of :func:`required_mu` (it converges superlinearly, in a few)."""
 MU_CAP = 1e3
 """Largest μ* searched for; a step needing more is reported as needing more than this."""
+DAQP_INFEASIBLE = -1
+"""daqp's exit flag for a problem proven infeasible (other negative flags are failures)."""
 TOLERANCE = 1e-6
 """Size (N or N·m) below which a softened row counts as met."""
 
@@ -406,7 +408,9 @@ def _qp(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArra
     """``min ½xᵀPx + qᵀx`` s.t. ``Gx ≤ h``, ``Ax = b`` with a dense solver (None if infeasible).
 
     daqp is called directly (equalities as rows of sense 5): the problems are small and solved
-    many times per run, and qpsolvers' conversions and checks would cost twice the solve.
+    many times per run, and qpsolvers' conversions and checks would cost twice the solve. Where
+    the active-set method fails without proving infeasibility (it cycles on a degenerate LP of
+    :func:`required_mu`, say), the interior-point solver Clarabel decides.
     """
     if solver != "daqp":
         return solve_qp(P, q, G, h, A if len(A) else None, b if len(A) else None, solver=solver)
@@ -416,7 +420,9 @@ def _qp(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArra
     sense = np.zeros(len(upper), dtype=np.int32)
     sense[:len(b)] = 5
     x, _, exitflag, _ = daqp.solve(P, q, matrix, upper, lower, sense)
-    return np.asarray(x) if exitflag >= 1 else None
+    if exitflag == DAQP_INFEASIBLE:
+        return None
+    return np.asarray(x) if exitflag >= 1 else _clarabel(P, q, G, h, A, b, np.zeros((0, 3, len(q))))
 
 
 def _clarabel(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,

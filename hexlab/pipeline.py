@@ -283,10 +283,14 @@ def _unhelped(tipping: NDArray[np.bool_], mu_required: FloatArray) -> str:
     torque = np.isnan(mu_required) & ~tipping
     parts = []
     if tipping.any():
-        parts.append(f"{int(tipping.sum())} steps tip (no pushing forces balance them)")
+        parts.append(f"{_steps(int(tipping.sum()))} tip (no pushing forces balance them)")
     if torque.any():
-        parts.append(f"at {int(torque.sum())} steps a torque limit binds whatever the friction")
+        parts.append(f"at {_steps(int(torque.sum()))} a torque limit binds whatever the friction")
     return "; ".join(parts)
+
+
+def _steps(count: int) -> str:
+    return f"{count} step" if count == 1 else f"{count} steps"
 
 
 def _cone_mu_max(steps: list[AffineTorques], contact: NDArray[np.bool_], feet: list[FootConstraints],

@@ -1,0 +1,146 @@
+"""Answers at the limits: unilateral contact, tipping, the exact μ needed, friction models, torque limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexlab import presets
+from hexlab.contact import friction_face_directions, terrain_basis
+from hexlab.distribution import FootConstraints, distribute, required_mu
+from hexlab.dynamics import AffineTorques, InverseDynamics
+from hexlab.frames import rot_x
+from hexlab.kinematics import inverse_kinematics
+from hexlab.model import RobotModel
+from hexlab.planner import neutral_feet
+from hexlab.robot import GRAVITY, Robot
+from hexlab.simulate import simulate
+
+ALL = np.ones(6, dtype=bool)
+
+
+def _static_step(robot: Robot, rm: RobotModel) -> tuple[AffineTorques, np.ndarray]:
+    """The book's robot standing still on its six neutral feet (tripod-flat stance), P0 0.11 m up."""
+    feet = neutral_feet(presets.load("tripod-flat"), robot)
+    q = inverse_kinematics(robot, feet)
+    base = np.array([0.0, 0.0, 0.11])
+    config = rm.configuration(base, np.eye(3), q)
+    zero = np.zeros(rm.model.nv)
+    return InverseDynamics(rm).step(config, zero, zero, np.zeros((6, 3, 3))), feet + base
+
+
+def _tilted(theta: float, mu: float = 1.0, model: str = "pyramid4") -> FootConstraints:
+    """Feet on a plane tilted by θ about X (its downhill direction along e2, a pyramid face)."""
+    normal = rot_x(theta) @ np.array([0.0, 0.0, 1.0])
+    return FootConstraints(basis=np.broadcast_to(terrain_basis(normal), (6, 3, 3)), mu=mu, model=model)
+
+
+@pytest.mark.parametrize("degrees", [5.0, 20.0, 35.0])
+def test_static_stance_on_a_tilted_plane_needs_tan_theta(robot: Robot, robot_model: RobotModel, degrees: float) -> None:
+    """Weight mg on feet whose normals lean by θ: ΣF_t/ΣF_n = tan θ, and vertical forces reach it
+    at every foot, so μ*_cone = tan θ; the inscribed pyramids need tan θ / cos(π/sides)."""
+    step, _ = _static_step(robot, robot_model)
+    theta = np.radians(degrees)
+    cone = required_mu(step, ALL, _tilted(theta, model="cone"), 6.0).mu
+    pyramid4 = required_mu(step, ALL, _tilted(theta), 6.0).mu
+    pyramid8 = required_mu(step, ALL, _tilted(theta, model="pyramid8"), 6.0).mu
+    assert cone == pytest.approx(np.tan(theta), abs=1e-6)
+    assert pyramid4 == pytest.approx(np.sqrt(2.0) * np.tan(theta), abs=1e-6)
+    assert pyramid8 == pytest.approx(np.tan(theta) / np.cos(np.pi / 8), abs=1e-6)
+
+
+def test_required_mu_is_the_feasibility_threshold_found_by_bisection(robot: Robot, robot_model: RobotModel) -> None:
+    """Second route: bisect on μ over the feasibility of the distribution itself."""
+    step, _ = _static_step(robot, robot_model)
+    tripod = np.array([True, False, False, True, True, False])
+    for model in ("pyramid4", "pyramid8", "cone"):
+        need = required_mu(step, tripod, _tilted(np.radians(12.0), model=model), 6.0).mu
+        low, high = 0.0, 2.0
+        for _ in range(40):
+            mid = 0.5 * (low + high)
+            ok = distribute(step, tripod, _tilted(np.radians(12.0), mu=mid, model=model), 6.0).feasible
+            low, high = (low, mid) if ok else (mid, high)
+        assert need == pytest.approx(high, abs=1e-5)
+        assert distribute(step, tripod, _tilted(np.radians(12.0), mu=need * 1.001, model=model), 6.0).feasible
+
+
+def test_a_support_line_away_from_the_com_tips_by_the_weight_times_the_distance(
+        robot: Robot, robot_model: RobotModel) -> None:
+    """Hand-computed: on legs 1, 3, 5 alone (a line on the left) nothing pushing can balance the
+    robot; the closest forces carry the weight on that line and miss the moment m·g·d, d the
+    horizontal distance of the COM from the line."""
+    step, feet = _static_step(robot, robot_model)
+    left = np.array([True, False, True, False, True, False])
+    flat = FootConstraints(basis=np.broadcast_to(terrain_basis([0.0, 0.0, 1.0]), (6, 3, 3)), mu=0.6)
+    dist = distribute(step, left, flat, 6.0, zmp_outside=True)
+    assert dist.tipping and not dist.feasible
+    assert np.all(dist.forces[left, 2] >= 0.0) and np.all(dist.forces[~left] == 0.0)
+    assert np.isnan(dist.friction.mu)
+    assert dist.forces[:, 2].sum() == pytest.approx(robot.mass * GRAVITY, rel=1e-4)
+    distance = abs(step.com[0] - feet[left, 0].mean())
+    assert np.ptp(feet[left, 0]) < 1e-9  # the three left feet stand on one line x = const
+    assert np.linalg.norm(dist.residual[3:]) == pytest.approx(robot.mass * GRAVITY * distance, rel=1e-3)
+
+
+def test_book_331_tips_instead_of_pulling_and_says_over_which_edge() -> None:
+    result = simulate(presets.load("book-3.3.1"))
+    s, summary = result.series, result.summary
+    fz = np.stack([s[f"f{i}_z"] for i in range(1, 7)], axis=1)
+    assert fz.min() >= -1e-9  # the relaxed QP once carried −7.9 N on leg 5 at 5.55 s
+    assert summary["tipping_steps"] == int(s["tipping"].sum()) > 0
+    assert summary["tipping_first_s"] == pytest.approx(s["t"][np.argmax(s["tipping"])])
+    tip = s["tipping"].astype(bool)
+    assert np.all(s["zmp_margin_m"][tip] < 0.0)  # the needed ZMP lies outside the support
+    assert np.all(s["unbalanced_moment_Nm"][tip] > 1e-3) and np.all(s["unbalanced_moment_Nm"][~tip] == 0.0)
+    assert np.all(np.isnan(s["mu_required"][tip]))
+    assert summary["mu_required_max"] is None
+    lines = [w for w in summary["warnings"] if w.startswith("tipping:")]
+    assert lines and all("would tip over the support edge of legs" in w for w in lines)
+    assert {tuple(e["legs"]) for e in summary["tipping_edges"]} and sum(e["steps"] for e in summary["tipping_edges"]) == tip.sum()
+    assert not any("μ ≥ inf" in w for w in summary["warnings"])
+
+
+def test_book_332_mu_required_is_the_threshold_of_the_run() -> None:
+    """The run is feasible at 1.01·mu_required_max and not at 0.97·mu_required_max, and the value
+    does not move with the μ set (it once read 2.335 at μ 0.3, 1.196 at 0.6, 1.061 at 0.7)."""
+    base = presets.load("book-3.3.2")
+    low = simulate(base)
+    need = low.summary["mu_required_max"]
+    assert low.summary["feasible"] is False and need > base.terrain.mu
+    assert any(f"needs μ ≥ {need:.4g} in the four-sided pyramid" in w for w in low.summary["warnings"])
+    above = simulate(base.with_overrides({"terrain.mu": 1.01 * need}))
+    below = simulate(base.with_overrides({"terrain.mu": 0.97 * need}))
+    assert above.summary["feasible"] is True and below.summary["feasible"] is False
+    assert above.summary["mu_required_max"] == pytest.approx(need, abs=1e-5)
+    # the pyramid is inscribed in the cone: the cone needs less, at least cos(π/4) of it
+    cone = low.summary["mu_required_cone_max"]
+    assert friction_face_directions(4)[1] * need - 1e-6 <= cone <= need
+    assert cone >= np.tan(np.radians(30.0))  # the 30° bank itself
+
+
+def test_friction_models_order_and_the_summary_says_which() -> None:
+    base = presets.load("book-3.3.2").with_overrides({"gait.cycles": 1})
+    needs = {}
+    for model in ("pyramid4", "pyramid8", "cone"):
+        summary = simulate(base.with_overrides({"dynamics.friction_model": model})).summary
+        assert summary["friction_model"] == model
+        needs[model] = summary["mu_required_max"]
+        assert summary["mu_required_cone_max"] == pytest.approx(needs.get("cone", summary["mu_required_cone_max"]), abs=1e-5)
+    assert needs["cone"] < needs["pyramid8"] < needs["pyramid4"]
+    assert needs["pyramid8"] * np.cos(np.pi / 8) == pytest.approx(needs["cone"], rel=0.02)
+    feasible = simulate(base.with_overrides({"dynamics.friction_model": "cone", "terrain.mu": 1.01 * needs["cone"]}))
+    assert feasible.summary["feasible"] is True
+
+
+def test_touchdown_impacts_over_the_torque_limit_are_infeasible_and_named() -> None:
+    smooth = simulate(presets.load("stairs-up"))
+    spiky = simulate(presets.load("stairs-up").with_overrides({"dynamics.impact": "superpose"}))
+    summary = spiky.summary
+    assert smooth.summary["tau_impact_max_Nm"] is None
+    assert summary["tau_max_Nm"] == pytest.approx(smooth.summary["tau_max_Nm"])  # the smooth peak stays visible
+    assert summary["tau_impact_max_Nm"] > 6.0 and summary["feasible"] is False
+    lines = [w for w in summary["warnings"] if w.startswith("impact torque: leg")]
+    assert lines and all("exceeds ±6 N·m" in w and "worst" in w and "at t = " in w for w in lines)
+    tau = np.abs(np.stack([spiky.series[f"tau{i}_{j}"] for i in range(1, 7) for j in ("coxa", "femur", "tibia")], 1))
+    over = (tau > 6.0 + 1e-6).any(axis=1)
+    assert over.any() and np.all(spiky.series["feasible"][over] == 0)  # no torque over the limit on a feasible row

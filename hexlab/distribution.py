@@ -243,6 +243,9 @@ def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConst
         friction coefficient the step needs.
     """
     step = _Step(affine, stance, feet, torque_limit)
+    if step.n == 0:  # no foot down: nothing balances the step
+        return Distribution(forces=np.zeros((6, 3)), torques=affine.V.copy(), feasible=False, tipping=True,
+                            residual=-affine.b_base.copy())
     x = _solve_stage(step, feet.mu, solver, soft_limits=False, soft_balance=False)
     feasible, tipping = x is not None, False
     if x is None and not zmp_outside:

@@ -65,11 +65,15 @@ class Gait:
     clock: CycleClock
 
     @classmethod
-    def wave(cls, duty_factor: float, clock: CycleClock, phases: ArrayLike | None = None) -> Gait:
-        """The book's wave gait, or user-given lift-off phases (legs 1..6, in [0, 1))."""
+    def wave(cls, duty_factor: float, clock: CycleClock, phases: ArrayLike | None = None,
+             first_swing: int | None = None) -> Gait:
+        """The book's wave gait, or user-given lift-off phases (legs 1..6, in [0, 1)); with
+        ``first_swing`` (a leg 1..6) the phases are shifted so that leg lifts at phase 0."""
         if not 0.5 <= duty_factor < 1.0:
             raise ValueError(f"duty_factor = {duty_factor} is out of range [0.5, 1)")
         ph = wave_phases(duty_factor) if phases is None else np.mod(np.asarray(phases, dtype=float), 1.0)
+        if first_swing is not None:
+            ph = np.mod(ph - ph[first_swing - 1], 1.0)
         if ph.shape != (6,):
             raise ValueError(f"phases must hold 6 values (legs 1..6), got {ph.shape}")
         return cls(duty_factor=duty_factor, phases=ph, clock=clock)

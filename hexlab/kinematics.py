@@ -30,19 +30,29 @@ _EY = np.array([0.0, 1.0, 0.0])
 
 
 class UnreachableFootError(ValueError):
-    """A foot target the leg cannot reach; names the leg, the time, the target and the limit."""
+    """A foot target the leg cannot reach; names the leg, the time, the target and the limit.
 
-    def __init__(self, leg: int, time: float | None, target: FloatArray, distance: float,
-                 reach: float, condition: str) -> None:
+    ``kind`` says which constraint fails: ``"coxa offset"`` (the target lies within the leg-plane
+    offset of the coxa axis), ``"beyond reach"`` (farther from the femur joint, in the leg plane,
+    than l2 + l3) or ``"knee folded"`` (nearer than |l2 − l3|). ``distance`` and ``limit`` (m) are
+    the two numbers that condition compares; ``hint`` says which inputs would bring the foot back.
+    """
+
+    def __init__(self, leg: int, time: float | None, target: FloatArray, kind: str, distance: float,
+                 limit: float, condition: str, hint: str = "") -> None:
         self.leg, self.time, self.target = leg, time, np.asarray(target)
-        self.distance, self.reach, self.condition = distance, reach, condition
+        self.kind, self.distance, self.limit, self.condition, self.hint = kind, distance, limit, condition, hint
         when = f" at t = {time:.3f} s" if time is not None else ""
         x, y, z = self.target
         super().__init__(
-            f"leg {leg} ({LEG_NAMES[leg - 1]}) cannot reach its foot target{when}: the target "
-            f"({x:.4f}, {y:.4f}, {z:.4f}) m from the hip (body frame) is {distance:.4f} m away; "
-            f"{condition}"
+            f"leg {leg} ({LEG_NAMES[leg - 1]}) cannot reach its foot target{when} "
+            f"({x:.4f}, {y:.4f}, {z:.4f}) m from the hip (body frame): {condition}" + (f"; {hint}" if hint else "")
         )
+
+    def with_hint(self, hint: str) -> UnreachableFootError:
+        """The same error with ``hint`` (which inputs would bring the foot back) appended."""
+        return UnreachableFootError(self.leg, self.time, self.target, self.kind, self.distance, self.limit,
+                                    self.condition, hint)
 
 
 @dataclass(frozen=True)
@@ -221,14 +231,22 @@ def _raise_unreachable(robot: Robot, k: FloatArray, k4_sq: FloatArray, c3: Float
     step, leg = int(flat[0]), int(flat[1])
     target = k.reshape(-1, 6, 3)[step, leg]
     time = None if times is None else float(np.asarray(times, dtype=float).reshape(-1)[step])
-    distance = float(np.linalg.norm(target))
     d = robot.lateral_offset
+    l1, l2, l3 = robot.coxa.length, robot.femur.length, robot.tibia.length
     if k4_sq.reshape(-1, 6)[step, leg] <= 0.0:
-        condition = (f"coxa offset: its horizontal distance {np.hypot(target[0], target[1]):.4f} m "
-                     f"is within the leg-plane offset |d| = {abs(d):.4f} m of the coxa axis")
-    else:
-        c = float(c3.reshape(-1, 6)[step, leg])
-        l2, l3 = robot.femur.length, robot.tibia.length
-        limit = f"reach {robot.reach:.4f} m" if c > 1.0 else f"the folded knee's inner limit {abs(l2 - l3):.4f} m beyond the coxa"
-        condition = f"knee: cos β3 = {c:.3f} is outside [-1, 1] (target beyond {limit})"
-    raise UnreachableFootError(leg + 1, time, target, distance, robot.reach, condition)
+        horizontal = float(np.hypot(target[0], target[1]))
+        raise UnreachableFootError(
+            leg + 1, time, target, "coxa offset", horizontal, abs(d),
+            f"coxa offset: its horizontal distance {horizontal:.4f} m from the coxa axis is within the "
+            f"leg-plane offset |d| = {abs(d):.4f} m")
+    rho = float(np.sqrt(k4_sq.reshape(-1, 6)[step, leg])) - l1
+    span = float(np.hypot(rho, target[2]))  # femur joint to target, in the leg plane
+    if c3.reshape(-1, 6)[step, leg] > 1.0:
+        raise UnreachableFootError(
+            leg + 1, time, target, "beyond reach", span, l2 + l3,
+            f"beyond reach: it is {span:.4f} m from the femur joint in the leg plane, farther than "
+            f"femur + tibia l2 + l3 = {l2 + l3:.4f} m")
+    raise UnreachableFootError(
+        leg + 1, time, target, "knee folded", span, abs(l2 - l3),
+        f"knee folded: it is {span:.4f} m from the femur joint in the leg plane, nearer than "
+        f"|l2 − l3| = {abs(l2 - l3):.4f} m")

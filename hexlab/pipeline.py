@@ -121,7 +121,9 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     centroidal = np.array([s.centroidal for s in steps])  # momenta about the COM (pinocchio)
     linear = centroidal[:, :3]
     angular_o = np.cross(com, linear) + centroidal[:, 3:]
-    ground = np.where(motion.contact, motion.feet[..., 2], 0.0).sum(1) / motion.contact.sum(1)
+    feet_down = motion.contact.sum(1)
+    ground = np.divide(np.where(motion.contact, motion.feet[..., 2], 0.0).sum(1), feet_down,
+                       out=np.full(n, np.nan), where=feet_down > 0)  # no feet down: no ZMP, the step tips
     zmp_xy = required_zmp(com, np.array([s.centroidal_rate for s in steps]), robot.mass, ground)
     margins = margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, GRAVITY)
 
@@ -267,7 +269,8 @@ def tipping_edges(motion: MotionPlan, tipping: NDArray[np.bool_], zmp_xy: FloatA
 
 def _tipping_warning(edge: dict[str, Any], n: int) -> str:
     legs = "–".join(str(leg) for leg in edge["legs"])
-    where = f"over the support edge of legs {legs}" if len(edge["legs"]) == 2 else f"on legs {legs} alone"
+    where = {0: "with no foot down", 1: f"on leg {legs} alone", 2: f"over the support edge of legs {legs}"}.get(
+        len(edge["legs"]), f"on legs {legs} alone")
     outside = "" if edge["zmp_outside_m"] is None else f", ZMP up to {edge['zmp_outside_m'] * 1e3:.1f} mm outside"
     return (f"tipping: the robot would tip {where} at t = {edge['first_s']:.2f} s: no pushing foot forces balance "
             f"{edge['steps']} of {n} steps (up to {edge['unbalanced_force_N']:.3g} N and "

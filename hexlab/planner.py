@@ -21,6 +21,7 @@ from scipy.interpolate import CubicSpline
 from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_z
 from hexlab.gait import CycleClock, Gait
 from hexlab.kinematics import (
+    UnreachableFootError,
     aggregate_com,
     inverse_kinematics,
     joint_accelerations,
@@ -159,7 +160,8 @@ class TrunkPlan:
         self.tilt = m.tilt_to_ground
         self.ground = GroundProfile(self, terrain, neutral_feet, scenario.gait.stroke / scenario.gait.duty_factor,
                                     enabled=m.follow_terrain)
-        self.z0 = self.ground.height(0.0) + scenario.stance.body_height
+        start_height = scenario.stance.body_height if m.start_height is None else m.start_height
+        self.z0 = self.ground.height(0.0) + start_height
 
     def path(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
         """P0's ground position (m, (n, 2)) and yaw (rad) at path distance ``s`` (m)."""
@@ -288,22 +290,52 @@ class GroundProfile:
 
 # ---- feet ---------------------------------------------------------------------------------------
 def neutral_feet(scenario: Scenario, robot: Robot) -> FloatArray:
-    """Neutral foot points from P0 in L0 (6, 3): in the leg plane at ``spread``, ``body_height`` down."""
+    """Neutral foot points from P0 in L0 (6, 3): in the leg plane at ``spread``, ``body_height`` down.
+
+    The leg plane of leg i is turned by its coxa angle: ``stance.coxa_deg`` (one value or six),
+    by default 0 (90° − θc in crab); with ``stance.align_to_turn`` in turning motion, plus the
+    angle that puts the plane on the line from the turning centre through the hip.
+    """
     st = scenario.stance
-    coxa = st.coxa_deg
-    if coxa is None:
-        coxa = 90.0 - scenario.motion.crab_angle_deg if scenario.motion.kind == "crab" else 0.0
-    rot = rot_z(coxa * DEG)[:2, :2]
-    planar = np.stack([SIDE_SIGN * st.spread, np.full(6, robot.lateral_offset)], axis=-1) @ rot.T
+    coxa = np.zeros(6)
+    if st.coxa_deg is not None:
+        coxa += np.asarray(st.coxa_deg, dtype=float)
+    elif scenario.motion.kind == "crab":
+        coxa += 90.0 - scenario.motion.crab_angle_deg
+    if st.align_to_turn and scenario.motion.kind == "turning":
+        centre_x = scenario.motion.turn_radius * (-1.0 if scenario.motion.turn_direction == "left" else 1.0)
+        hips = robot.hip_array
+        coxa += np.degrees(np.arctan(hips[:, 1] / (hips[:, 0] - centre_x)))
+    cos, sin = np.cos(coxa * DEG), np.sin(coxa * DEG)
+    planar = np.stack([SIDE_SIGN * st.spread, np.full(6, robot.lateral_offset)], axis=-1)
+    planar = np.stack([cos * planar[:, 0] - sin * planar[:, 1], sin * planar[:, 0] + cos * planar[:, 1]], axis=-1)
     feet = np.column_stack([robot.hip_array[:, :2] + planar, np.full(6, -st.body_height)])
     if st.shift is not None:
         feet[:, 1] += st.shift
         return feet
     # centre the stance under the COM of the neutral posture (the payload sits forward)
     for _ in range(3):
-        com = aggregate_com(robot, inverse_kinematics(robot, feet, times=np.array(0.0)))
+        try:
+            com = aggregate_com(robot, inverse_kinematics(robot, feet, times=np.array(0.0)))
+        except UnreachableFootError as err:
+            raise err.with_hint(reach_hint(scenario, err)) from None
         feet[:, :2] += com[:2] - feet[:, :2].mean(axis=0)
     return feet
+
+
+def reach_hint(scenario: Scenario, err: UnreachableFootError) -> str:
+    """Which inputs would bring an unreachable foot back, with their present values."""
+    st, gait, motion = scenario.stance, scenario.gait, scenario.motion
+    if err.kind == "beyond reach":
+        options = [f"a lower stance.body_height (now {st.body_height:g} m)", f"a shorter gait.stroke (now {gait.stroke:g} m)",
+                   f"a smaller stance.spread (now {st.spread:g} m)"]
+        if motion.kind == "turning":
+            options.append(f"a larger motion.turn_radius (now {motion.turn_radius:g} m)")
+    elif err.kind == "knee folded":
+        options = [f"a higher stance.body_height (now {st.body_height:g} m)", f"a larger stance.spread (now {st.spread:g} m)"]
+    else:
+        options = [f"a larger stance.spread (now {st.spread:g} m)"]
+    return "try " + ", ".join(options[:-1]) + " or " + options[-1] if len(options) > 1 else "try " + options[0]
 
 
 @dataclass
@@ -323,9 +355,9 @@ def plan(scenario: Scenario) -> MotionPlan:
     foot cannot be reached, and :class:`PlanningError` for other impossible requests.
     """
     robot = scenario.robot.build()
-    terrain = scenario.terrain.build()
+    terrain = scenario.terrain.build(start_y=scenario.motion.start_y)
     clock = cycle_clock(scenario)
-    gait = Gait.wave(scenario.gait.duty_factor, clock, scenario.gait.phase_offsets)
+    gait = Gait.wave(scenario.gait.duty_factor, clock, scenario.gait.phase_offsets, scenario.gait.first_swing)
     neutral = neutral_feet(scenario, robot)
     trunk = TrunkPlan(scenario, terrain, clock, neutral)
     t = time_grid(scenario, float(clock.ends[-1]))
@@ -346,7 +378,10 @@ def plan(scenario: Scenario) -> MotionPlan:
     k, k_dot, k_ddot = relative_foot_motion(
         rot, state.omega, state.omega_dot, feet - state.position[:, None, :],
         feet_v - state.velocity[:, None, :], feet_a - state.acceleration[:, None, :])
-    q = inverse_kinematics(robot, k, times=t)
+    try:
+        q = inverse_kinematics(robot, k, times=t)
+    except UnreachableFootError as err:
+        raise err.with_hint(reach_hint(scenario, err)) from None
     qd = joint_rates(robot, q, k_dot)
     qdd = joint_accelerations(robot, q, qd, k_ddot)
     warnings += _joint_range_warnings(q, t)

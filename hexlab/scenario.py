@@ -63,7 +63,7 @@ class TerrainSection(Section):
     mu: float = Field(0.3, ge=0.05, le=2.0, description="static friction coefficient μ_s of the ground")
     stair_rise: float = Field(0.05, ge=0.005, le=0.08, description="stairs: rise per step (m)")
     stair_tread: float = Field(0.25, ge=0.1, le=1.0, description="stairs: tread depth (m)")
-    stair_start: float = Field(0.35, ge=0.0, le=3.0, description="stairs: distance of the first riser from the start, along +Y of G (m)")
+    stair_start: float = Field(0.35, ge=0.0, le=3.0, description="stairs: position of the first riser along +Y of G, measured from P0's start (motion.start_y), in m")
     stair_direction: Literal["up", "down"] = Field("up", description="stairs: climb or descend")
     stair_count: int = Field(4, ge=1, le=40, description="stairs: number of steps before the landing")
     rough_amplitude: float = Field(0.015, ge=0.0, le=0.05, description="rough: peak height (m)")
@@ -75,12 +75,13 @@ class TerrainSection(Section):
     swing_heights: list[list[float]] | None = Field(
         None, description="Method I: H_min per leg (6 rows) and cycle, highest ground on each swing path over lift-off (m)")
 
-    def build(self) -> Terrain:
-        """The :class:`~hexlab.terrain.Terrain` these settings describe (heights in G)."""
+    def build(self, start_y: float = 0.0) -> Terrain:
+        """The :class:`~hexlab.terrain.Terrain` these settings describe (heights in G);
+        ``start_y`` (m) is P0's start along +Y of G, from which ``stair_start`` is measured."""
         eta_g = (math.radians(self.slope_deg), math.radians(self.bank_deg), math.radians(self.heading_deg))
         common = {"eta_g": eta_g, "mu": self.mu}
         if self.kind == "stairs":
-            return Staircase(self.stair_rise, self.stair_tread, self.stair_start, self.stair_direction,
+            return Staircase(self.stair_rise, self.stair_tread, start_y + self.stair_start, self.stair_direction,
                              self.stair_count, **common)
         if self.kind == "rough":
             return RoughTerrain(self.rough_amplitude, self.rough_wavelength, self.rough_seed, **common)
@@ -122,6 +123,10 @@ class GaitSection(Section):
         "is centred on the neutral stance)")
     phase_offsets: list[float] | None = Field(
         None, min_length=6, max_length=6, description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave gait")
+    first_swing: int | None = Field(
+        None, ge=1, le=6, description="the leg (1..6) that lifts first, with its tripod or wave group: the phases are "
+        "shifted so it lifts at t = 0 (the book's figures show both tripods first); default: the book's order "
+        "(legs 2, 3, 6 first in the tripod)")
 
 
 class MotionSection(Section):
@@ -142,6 +147,10 @@ class MotionSection(Section):
     initial_pitch_deg: float = Field(0.0, ge=-20.0, le=20.0, description="α0 at t = 0, about X (deg)")
     initial_roll_deg: float = Field(0.0, ge=-20.0, le=20.0, description="β0 at t = 0, about Y (deg)")
     initial_yaw_deg: float = Field(0.0, ge=-180.0, le=180.0, description="θ0 at t = 0 (deg)")
+    start_height: float | None = Field(
+        None, ge=0.04, le=0.25, description="height of P0 above the ground under the neutral feet at t = 0 (m), kept "
+        "as the trunk follows the ground; default stance.body_height (the neutral posture). The book's case 3.3.1 "
+        "prints 0.15 m, though its initial joint angles put the feet 0.109 m below P0")
     start_x: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, x in G (m)")
     start_y: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, y in G (m)")
     follow_terrain: bool = Field(True, description="keep the body height above the ground under the feet (smoothed)")
@@ -158,8 +167,24 @@ class StanceSection(Section):
 
     body_height: float = Field(0.10922, ge=0.04, le=0.2, description="height of P0 above the ground at the feet (m)")
     spread: float = Field(0.20915, ge=0.12, le=0.29, description="horizontal hip-to-foot distance in the leg plane (m)")
-    coxa_deg: float | None = Field(None, ge=-60.0, le=60.0, description="neutral coxa angle (deg); default 0, or 90° − crab angle in crab")
+    coxa_deg: float | list[float] | None = Field(
+        None, description="neutral coxa angle (deg, −60…60), one for all legs or a list of six (legs 1..6); "
+        "default 0, or 90° − crab angle in crab")
+    align_to_turn: bool = Field(
+        False, description="turning: each leg plane along the line from the turning centre through its hip (the "
+        "book's turning cases start with coxa angles that grow from front to rear), added to coxa_deg")
     shift: float | None = Field(None, ge=-0.1, le=0.1, description="neutral feet moved forward along the body (m); default: centred under the COM")
+
+    @model_validator(mode="after")
+    def _coxa_range(self) -> StanceSection:
+        values = self.coxa_deg if isinstance(self.coxa_deg, list) else [] if self.coxa_deg is None else [self.coxa_deg]
+        if isinstance(self.coxa_deg, list) and len(values) != 6:
+            raise ValueError(f"stance.coxa_deg has {len(values)} values, expected one or six (legs 1..6)")
+        for i, value in enumerate(values):
+            if not -60.0 <= value <= 60.0:
+                where = f"[{i}]" if isinstance(self.coxa_deg, list) else ""
+                raise ValueError(f"stance.coxa_deg{where} = {value}: must lie in [-60, 60] deg")
+        return self
 
 
 class SlipSection(Section):

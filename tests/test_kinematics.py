@@ -119,10 +119,23 @@ def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:
     feet = foot_positions(robot, np.tile(np.array([0.0, 0.3, 1.2]), (6, 1)) * [1, 1, 1])
     far = np.stack([feet, feet])
     far[1, 3] += [0.3, 0.0, -0.2]
-    with pytest.raises(UnreachableFootError, match=r"leg 4 \(middle-right\).*t = 0\.050 s.*knee.*reach") as err:
+    with pytest.raises(UnreachableFootError, match=r"leg 4 \(middle-right\).*t = 0\.050 s.*beyond reach") as err:
         inverse_kinematics(robot, far, times=np.array([0.0, 0.05]))
     assert err.value.leg == 4 and err.value.time == pytest.approx(0.05)
-    assert err.value.distance > err.value.reach
+    # the numbers quoted agree: the femur joint's distance in the leg plane exceeds l2 + l3
+    assert err.value.kind == "beyond reach" and err.value.limit == pytest.approx(robot.femur.length + robot.tibia.length)
+    assert err.value.distance > err.value.limit
+    assert f"{err.value.distance:.4f} m from the femur joint" in str(err.value)
+    # second route: the same distance from the leg's own geometry (hip → coxa end → target)
+    k = far[1, 3] - robot.hip_array[3]
+    d = robot.lateral_offset
+    rho = np.sqrt(k[0] ** 2 + k[1] ** 2 - d * d) - robot.coxa.length
+    assert err.value.distance == pytest.approx(np.hypot(rho, k[2]))
+    near = feet.copy()
+    near[2] = robot.hip_array[2] + [-(robot.coxa.length + 0.005), 0.0, -0.005]
+    with pytest.raises(UnreachableFootError, match=r"leg 3 .*knee folded") as err:
+        inverse_kinematics(robot, near)
+    assert err.value.distance < err.value.limit == pytest.approx(abs(robot.femur.length - robot.tibia.length))
     above = feet.copy()
     above[0] = robot.hip_array[0] + [0.0, 0.001, -0.1]
     with pytest.raises(UnreachableFootError, match=r"leg 1 .*coxa offset"):

@@ -279,3 +279,59 @@ def test_the_lab_default_crabs_at_every_angle(angle: float) -> None:
     motion_plan = plan(presets.load(presets.DEFAULT).with_overrides({"motion.kind": "crab", "motion.crab_angle_deg": angle}))
     travel = motion_plan.base_position[-1] - motion_plan.base_position[0]
     assert np.degrees(np.arctan2(travel[0], travel[1])) == pytest.approx(angle, abs=1e-6)
+
+
+# ---- inputs a user of the book needs ------------------------------------------------------------
+def test_per_leg_coxa_angles_turn_each_leg_plane() -> None:
+    from hexlab.planner import neutral_feet
+
+    angles = [10.0, -5.0, 0.0, 20.0, -15.0, 3.0]
+    scenario = presets.load("tripod-flat").with_overrides({"stance.coxa_deg": angles, "stance.shift": 0.0})
+    robot = scenario.robot.build()
+    rel = neutral_feet(scenario, robot)[:, :2] - robot.hip_array[:, :2]
+    # the leg plane (through the hip, offset d from it) is turned by θ: the foot's angle about the
+    # hip changes by exactly θ from the straight stance
+    straight = neutral_feet(scenario.with_overrides({"stance.coxa_deg": 0.0}), robot)[:, :2] - robot.hip_array[:, :2]
+    turned = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(straight[:, 1], straight[:, 0]))
+    np.testing.assert_allclose((turned + 180.0) % 360.0 - 180.0, angles, atol=1e-9)
+    for bad, pattern in (([1.0] * 5, "has 5 values, expected one or six"), ([0.0] * 5 + [70.0], r"coxa_deg\[5\] = 70")):
+        with pytest.raises(ValueError, match=pattern):
+            presets.load("tripod-flat").with_overrides({"stance.coxa_deg": bad})
+
+
+def test_align_to_turn_puts_every_leg_plane_through_the_turning_centre() -> None:
+    from hexlab.planner import neutral_feet
+
+    for direction, sign in (("left", -1.0), ("right", 1.0)):
+        scenario = presets.load("turning-left").with_overrides(
+            {"stance.align_to_turn": True, "motion.turn_direction": direction, "stance.shift": 0.0})
+        robot = scenario.robot.build()
+        hips, feet = robot.hip_array[:, :2], neutral_feet(scenario, robot)[:, :2]
+        centre = np.array([sign * scenario.motion.turn_radius, 0.0])
+        # the leg plane stands at the lateral offset d from the hip; the line from the centre through
+        # the hip is parallel to it: cross(foot − hip, hip − centre) = ±d·|foot − hip| … so check angles
+        radial = np.arctan2(hips[:, 1] - centre[1], hips[:, 0] - centre[0])
+        straight = neutral_feet(scenario.with_overrides({"stance.align_to_turn": False}), robot)[:, :2] - hips
+        turn = np.arctan2((feet - hips)[:, 1], (feet - hips)[:, 0]) - np.arctan2(straight[:, 1], straight[:, 0])
+        np.testing.assert_allclose(np.tan(turn), np.tan(radial), atol=1e-12)
+        assert plan(scenario.with_overrides({"gait.cycles": 1})).q.shape[1] == 6  # it walks
+
+
+def test_first_swing_chooses_which_tripod_lifts_first() -> None:
+    base = presets.load("tripod-flat").with_overrides({"gait.cycles": 1})
+    book = plan(base)
+    other = plan(base.with_overrides({"gait.first_swing": 1}))
+    first = lambda motion: set(np.flatnonzero(~motion.contact[np.argmax(~motion.contact.all(axis=1))]) + 1)  # noqa: E731
+    assert first(book) == {2, 3, 6}
+    assert first(other) == {1, 4, 5}
+    wave = plan(base.with_overrides({"gait.duty_factor": 0.75, "gait.first_swing": 4}))
+    assert first(wave) == {4}
+
+
+def test_start_height_and_stairs_measured_from_the_start() -> None:
+    base = presets.load("tripod-flat").with_overrides({"gait.cycles": 1})
+    assert plan(base.with_overrides({"motion.start_height": 0.12})).base_position[0, 2] == pytest.approx(0.12)
+    assert plan(base).base_position[0, 2] == pytest.approx(base.stance.body_height)
+    stairs = base.with_overrides({"terrain.kind": "stairs", "motion.start_y": 1.0, "terrain.stair_start": 0.35})
+    terrain = plan(stairs).terrain
+    assert terrain.height(0.0, 1.34) == 0.0 and terrain.height(0.0, 1.36) == pytest.approx(stairs.terrain.stair_rise)

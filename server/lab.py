@@ -38,10 +38,12 @@ from server.lab_run import (
     joint_table,
     plot_specs,
     run_full,
+    suggested_mu,
     summary_markdown,
+    tipping_text,
 )
 from server.lab_scene import LabScene
-from server.lab_schema import CONTROL_BY_PATH, CONTROLS, Control, control_values, dropdown_choices, snapped
+from server.lab_schema import CONTROL_BY_PATH, CONTROLS, Control, control_values, dropdown_choices, field_spec, snapped
 
 log = logging.getLogger("hexlab.lab")
 
@@ -81,6 +83,7 @@ class LabSession:
         self._aim_camera = False
         self._summary_text = ""
         self._notes: dict[str, Any] = {}
+        self._mu_offer: float | None = None
         self.controls: dict[str, Any] = {}
         self.controller = RunController(
             base, on_preview=self._on_preview, on_result=self._on_result, on_error=self._on_error,
@@ -96,6 +99,9 @@ class LabSession:
         gui = self.client.gui
         gui.configure_theme(control_width="medium", show_share_button=False, brand_color=(40, 110, 220))
         self.summary = gui.add_markdown(summary_markdown(None))
+        self.use_mu = gui.add_button("Use the μ needed", icon=viser.Icon.CHECK, visible=False,
+                                     hint="set the ground's friction coefficient to the least μ this run needs")
+        self.use_mu.on_click(lambda _: self.apply_suggested_mu())
         with gui.add_folder("Playback"):
             self.play_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
             self.play_button.on_click(lambda _: self.set_playing(not self.playing))
@@ -317,6 +323,7 @@ class LabSession:
             if view.complete:
                 self._summary_text = summary_markdown(view)
                 self.summary.content = self._summary_text
+                self._offer_mu(view)
                 self._update_plots(view)
                 self._notify_feasibility(view)
             else:
@@ -336,10 +343,33 @@ class LabSession:
         cam.look_at = (float(mid[0]), float(mid[1]), float(mid[2]) - 0.05)
         cam.position = (float(mid[0]) + 0.75, float(mid[1]) - 0.8, float(mid[2]) + 0.45)
 
+    def _offer_mu(self, view: RunView) -> None:
+        """Show "Use μ = …" when the run needs another ground friction than it has."""
+        summary = view.result.summary if view.result is not None else {}
+        offer = suggested_mu(summary, view.scenario.terrain.mu)
+        spec = field_spec("terrain.mu")
+        usable = offer is not None and spec.lo is not None and spec.hi is not None and spec.lo <= offer <= spec.hi
+        self._mu_offer = offer if usable else None
+        if usable:
+            self.use_mu.label = f"Use μ = {offer:.3f} (the least this run needs)"
+        self.use_mu.visible = usable
+
+    def apply_suggested_mu(self) -> int | None:
+        """Set the ground's μ to the one offered by the summary; the id of the new run request."""
+        if self._mu_offer is None:
+            return None
+        return self.set_value("terrain.mu", self._mu_offer)
+
     def _notify_feasibility(self, view: RunView) -> None:
         summary = view.result.summary if view.result is not None else {}
         feasible = bool(summary.get("feasible", True))
-        if not feasible:
+        if summary.get("tipping_steps"):
+            edges = sorted(summary.get("tipping_edges") or [], key=lambda e: e["first_s"])
+            others = f"; {len(edges) - 1} more edges" if len(edges) > 1 else ""
+            self._notify("infeasible", f"The robot {tipping_text(summary)}",
+                         f"No pushing foot forces balance {summary['tipping_steps']} steps: the needed ZMP lies "
+                         f"outside the support polygon (shown red){others}.", "red", 10.0)
+        elif not feasible:
             warnings = list(summary.get("warnings", []))
             body = "; ".join(warnings[:3]) + (f" (+{len(warnings) - 3} more)" if len(warnings) > 3 else "")
             self._notify("infeasible", "Infeasible run", body or "some steps violate a constraint", "yellow", 8.0)

@@ -64,8 +64,8 @@ class RunView:
 
     ``link_pos``/``link_wxyz`` (n, 24, ·) are the poses of coxa, femur, tibia and footpad of legs
     1..6 (leg-major) in the body frame L0 from P0, ready for frames under the floating-base frame.
-    ``forces`` (n, 6, 3), ``edges`` (n, 2; legs 1..6 at the least-stable support edge, 0 = none)
-    and ``zmp`` (n, 2) come from the full result and are ``None`` when it lacks them.
+    ``forces`` (n, 6, 3), ``edges`` (n, 2; legs 1..6 at the least-stable support edge, 0 = none),
+    ``zmp`` (n, 2) and ``tipping`` (n,) come from the full result and are ``None`` when it lacks them.
     """
 
     scenario: Scenario
@@ -84,6 +84,7 @@ class RunView:
     forces: FloatArray | None = None
     edges: NDArray[np.int64] | None = None
     zmp: FloatArray | None = None
+    tipping: NDArray[np.bool_] | None = None
     dynamics: bool = False
     note: str = ""
     created: float = field(default_factory=time.perf_counter)
@@ -135,8 +136,9 @@ class RunView:
         if "nesm_edge_a" in s and "nesm_edge_b" in s:
             edges = np.column_stack([s["nesm_edge_a"], s["nesm_edge_b"]]).astype(np.int64)
         zmp = np.column_stack([s["zmp_x"], s["zmp_y"]]).astype(float) if "zmp_x" in s and "zmp_y" in s else None
-        return replace(self, result=result, forces=forces, edges=edges, zmp=zmp, dynamics=dynamics,
-                       note=note, created=time.perf_counter())
+        tipping = np.asarray(s["tipping"], dtype=bool) if "tipping" in s else None
+        return replace(self, result=result, forces=forces, edges=edges, zmp=zmp, tipping=tipping,
+                       dynamics=dynamics, note=note, created=time.perf_counter())
 
 
 def build_view(scenario: Scenario, motion: MotionPlan) -> RunView:
@@ -487,8 +489,11 @@ def summary_markdown(view: RunView | None, error: LabError | None = None) -> str
             ("min NESM", _fmt(s.get("nesm_min_m"), "mm", scale=1e3)),
             ("min DGSM", _fmt(s.get("dgsm_min"))),
             ("max torque", _fmt(s.get("tau_max_Nm"), "N·m")),
+            ("μ needed · ground", f"{mu_needed_text(s)} · {sc.terrain.mu:g}"),
             ("feasible", "yes" if feasible else "**NO**"),
         ]
+        if s.get("tipping_steps"):
+            rows.insert(-1, ("tips", f"**{tipping_text(s)}**"))
         lines.append("\n| | |\n|---|---|")
         lines += [f"| {k} | {v} |" for k, v in rows]
         if view.note:
@@ -502,6 +507,34 @@ def summary_markdown(view: RunView | None, error: LabError | None = None) -> str
     if error is not None:
         lines.append(f"\n**Not run: {error.title}.** Showing the last good run.")
     return "\n".join(lines)
+
+
+def mu_needed_text(summary: dict[str, Any]) -> str:
+    """The μ the run needs in its friction model, or why no μ helps."""
+    need = summary.get("mu_required_max")
+    if need is None:
+        return "none helps" if "mu_required_max" in summary else "—"
+    return f"{need:.3f}"
+
+
+def tipping_text(summary: dict[str, Any]) -> str:
+    """``would tip at t = 2.25 s over legs 2 – 3`` from the run's first tipping edge."""
+    edges = sorted(summary.get("tipping_edges") or [], key=lambda e: e["first_s"])
+    if not edges:
+        return ""
+    first = edges[0]
+    legs = " – ".join(str(leg) for leg in first["legs"]) or "none"
+    return f"would tip at t = {first['first_s']:.2f} s over legs {legs}"
+
+
+def suggested_mu(summary: dict[str, Any], ground_mu: float) -> float | None:
+    """The ground μ to offer when the run needs more (or much less) friction than it has: the
+    needed μ rounded up to 0.001, so the run is feasible there; None when no μ helps."""
+    need = summary.get("mu_required_max")
+    if need is None:
+        return None
+    offer = math.ceil(need * 1000.0 + 1e-3) / 1000.0
+    return offer if offer != ground_mu else None
 
 
 def joint_table(view: RunView | None, k: int) -> str:

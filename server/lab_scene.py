@@ -27,6 +27,7 @@ PAYLOAD_COLOR = (226, 150, 52)
 LINK_COLOR = (214, 218, 224)
 COXA_COLOR = (92, 100, 116)
 POLYGON_COLOR = (40, 110, 220)
+TIPPING_COLOR = (235, 30, 40)
 EDGE_COLOR = (235, 30, 40)
 COM_COLOR = (25, 25, 25)
 ZMP_COLOR = (210, 40, 200)
@@ -89,6 +90,8 @@ class LabScene:
                                                 thickness=0.0015, visible=False)
         self.polygon = scene.add_line_segments("/overlay/polygon", np.zeros((6, 2, 3)), POLYGON_COLOR,
                                                thickness=0.003)
+        self.tip_polygon = scene.add_line_segments("/overlay/tipping_polygon", np.zeros((6, 2, 3)), TIPPING_COLOR,
+                                                   thickness=0.006, visible=False)
         self.edge = scene.add_line_segments("/overlay/edge", np.zeros((1, 2, 3)), EDGE_COLOR,
                                             thickness=0.006, visible=False)
         self.com_marker = scene.add_icosphere("/overlay/com", radius=0.008, color=COM_COLOR,
@@ -251,17 +254,20 @@ class LabScene:
 
         hull = view.support(k)
         lift = view.normals[k] * GROUND_LIFT
+        tipping = view.tipping is not None and bool(view.tipping[k])
+        shown, hidden = (self.tip_polygon, self.polygon) if tipping else (self.polygon, self.tip_polygon)
+        hidden.visible = False
         if d.polygon and len(hull) >= 2:
             ring = feet[hull] + lift[hull]
             seg = np.stack([ring, np.roll(ring, -1, axis=0)], axis=1)
             seg = np.concatenate([seg, np.repeat(seg[-1:], 6 - len(seg), axis=0)]) if len(seg) < 6 else seg[:6]
-            self.polygon.points = seg.astype(np.float32)
-            self.polygon.visible = True
+            shown.points = seg.astype(np.float32)
+            shown.visible = True
         else:
-            self.polygon.visible = False
+            shown.visible = False
 
         edge_on = False
-        if d.polygon and view.edges is not None:
+        if d.polygon and view.edges is not None and not tipping:
             a, b = (int(v) for v in view.edges[k])
             if 1 <= a <= 6 and 1 <= b <= 6 and a != b:
                 self.edge.points = np.array([[feet[a - 1] + 2 * lift[a - 1], feet[b - 1] + 2 * lift[b - 1]]],

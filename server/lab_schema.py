@@ -130,7 +130,7 @@ CONTROLS: tuple[Control, ...] = (
             visible_when=("terrain.kind", ("rough",))),
     Control("terrain.rough_seed", "Seed", "Terrain", kind="number", step=1,
             visible_when=("terrain.kind", ("rough",))),
-    Control("terrain.mu", "Friction μ", "Terrain", step=0.01, precision=2),
+    Control("terrain.mu", "Friction μ", "Terrain", step=0.001, precision=3),
     Control("motion.tilt_to_ground", "Tilt body to ground", "Terrain", kind="checkbox"),
     Control("slip.speed", "Foot slip (m/s)", "Terrain", step=0.001, precision=3),
     Control("slip.angle_deg", "Slip direction (°)", "Terrain", step=5.0, precision=0),

@@ -149,6 +149,62 @@ def test_method_one_footholds_are_shown_as_pads(lab) -> None:
         probe.close()
 
 
+def _complete(session, name: str, timeout: float = 30.0) -> RunView:
+    ok = _wait(lambda: session.controller.current is not None and session.controller.current.complete
+               and session.controller.current.scenario.name == name
+               and session.summary.content.startswith(f"**{name}**") and "P_av" in session.summary.content, timeout)
+    assert ok, f"no complete run of {name} within {timeout} s"
+    return session.controller.current
+
+
+def test_a_tipping_run_is_named_and_its_support_drawn_red(lab) -> None:
+    probe, sessions = _probe(lab, 1)
+    session = sessions[-1]
+    try:
+        mark = len(probe.windows)
+        session.load_preset("book-3.3.1")
+        view = _complete(session, "book-3.3.1")
+        first = view.result.summary["tipping_first_s"]
+        assert f"would tip at t = {first:.2f} s over legs" in session.summary.content
+        note = probe.wait_for(lambda m: m.get("type") == "NotificationShowMessage"
+                              and "would tip at t = " in m["props"]["title"], timeout=20, since=mark)
+        assert note is not None and "outside the support polygon" in note[1]["props"]["body"]
+        k = int(np.argmax(view.tipping))
+        with session.lock:
+            session.scene.show(k, force=True)
+            assert session.scene.tip_polygon.visible and not session.scene.polygon.visible
+            zmp = view.zmp[k]
+            legs = np.flatnonzero(view.contact[k])
+            from hexlab.stability import polygon_margin
+            assert polygon_margin(zmp, view.feet[k, legs]).value < 0.0  # the marker stands outside
+            session.scene.show(0, force=True)
+            assert session.scene.polygon.visible and not session.scene.tip_polygon.visible
+    finally:
+        probe.close()
+
+
+def test_use_the_mu_needed_in_one_click(lab) -> None:
+    probe, sessions = _probe(lab, 1)
+    session = sessions[-1]
+    try:
+        session.load_preset("book-3.3.2")
+        view = _complete(session, "book-3.3.2")
+        need = view.result.summary["mu_required_max"]
+        assert view.result.summary["feasible"] is False
+        assert f"{need:.3f} · 0.3" in session.summary.content
+        assert session.use_mu.visible and f"{np.ceil(need * 1000) / 1000:.3f}" in session.use_mu.label
+        count = len(session.swaps)
+        assert session.apply_suggested_mu() is not None
+        assert _wait(lambda: len(session.swaps) > count and session.controller.current.complete
+                     and session.controller.current.scenario.terrain.mu > 0.3 and session.swaps[-1][1], 30)
+        after = session.controller.current
+        assert after.scenario.terrain.mu == pytest.approx(np.ceil(need * 1000) / 1000)
+        assert after.result.summary["feasible"] is True
+        assert session.controls["terrain.mu"].value == pytest.approx(after.scenario.terrain.mu)
+    finally:
+        probe.close()
+
+
 def test_two_tabs_hold_their_own_scenarios(lab) -> None:
     first, _ = _probe(lab, 1)
     second, _ = _probe(lab, 2)

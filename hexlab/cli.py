@@ -1,4 +1,5 @@
-"""The ``hexlab`` command line: robot summary, URDF and mesh export, presets, simulation, serving.
+"""The ``hexlab`` command line: robot summary, URDF, MJCF and mesh export, presets, simulation, the
+virtual prototype, serving.
 
 Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
 and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback.
@@ -52,6 +53,11 @@ def _parser() -> argparse.ArgumentParser:
     _robot_options(urdf)
     urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
     urdf.set_defaults(run=_cmd_export_urdf)
+    mjcf = export_sub.add_parser("mjcf", help="write the MJCF (MuJoCo) model on a level floor, its meshes in a "
+                                              "folder beside it")
+    _robot_options(mjcf)
+    mjcf.add_argument("-o", "--output", required=True, type=Path, help="MJCF file to write (.xml)")
+    mjcf.set_defaults(run=_cmd_export_mjcf)
     meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
     _robot_options(meshes)
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
@@ -108,6 +114,15 @@ def _cmd_export_urdf(args: argparse.Namespace) -> int:
         mesh_dir = args.output.parent / f"{args.output.stem}_meshes"
         write_meshes(robot, mesh_dir)
     print(write_urdf(robot, args.output, mesh_dir))
+    return 0
+
+
+def _cmd_export_mjcf(args: argparse.Namespace) -> int:
+    from hexlab.mjcf import write_mjcf
+
+    if not args.output.parent.exists():
+        raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
+    print(write_mjcf(_robot(args), args.output))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Scenario-level CLI commands: ``presets``, ``simulate``, ``sweep`` and ``serve`` (see :mod:`hexlab.cli`)."""
+"""Scenario-level CLI commands: ``presets``, ``simulate``, ``sweep``, ``vp`` and ``serve`` (see :mod:`hexlab.cli`)."""
 
 from __future__ import annotations
 
@@ -34,6 +34,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
     sweep.set_defaults(run=_cmd_sweep)
 
+    vp = sub.add_parser("vp", help="drive a scenario's plan in MuJoCo (the virtual prototype) and print how "
+                                   "well it agrees, as JSON")
+    _scenario_options(vp, kinematics=False)
+    vp.add_argument("--out", type=Path, help="write hexlab's series with MuJoCo's beside it (vp_f1_z, vp_base_x, …): "
+                                             ".csv, .parquet or .json")
+    vp.add_argument("--report", type=Path, help="also write the report JSON to this file")
+    defaults = _vp_defaults()
+    for name, text in (("kp", "servo stiffness (N·m/rad)"), ("kv", "servo damping (N·m·s/rad)"),
+                       ("armature", "rotor inertia at each joint (kg·m²)"), ("timestep", "MuJoCo step (s)")):
+        vp.add_argument(f"--{name}", type=float, default=defaults[name], metavar="X",
+                        help=f"{text}, default {defaults[name]:g}")
+    vp.set_defaults(run=_cmd_vp)
+
     serve = sub.add_parser("serve", help="run the REST API and the live lab in one process")
     serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="REST port (default 8000)")
@@ -43,14 +56,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     serve.set_defaults(run=_cmd_serve)
 
 
-def _scenario_options(parser: argparse.ArgumentParser) -> None:
-    """The scenario source (a preset or a JSON file), ``--set`` overrides and ``--kinematics-only``."""
+def _scenario_options(parser: argparse.ArgumentParser, kinematics: bool = True) -> None:
+    """The scenario source (a preset or a JSON file), ``--set`` overrides and (with ``kinematics``)
+    ``--kinematics-only``."""
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--preset", metavar="NAME", help="a preset scenario")
     source.add_argument("scenario", nargs="?", type=Path, help="a scenario JSON file")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                         help="override a field by its dotted path, e.g. gait.duty_factor=0.75")
-    parser.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
+    if kinematics:
+        parser.add_argument("--kinematics-only", action="store_true", help="skip dynamics, QP and energy")
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
@@ -156,6 +171,46 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cell(value: object) -> str:
     """One 16-wide cell of the printed sweep table."""
     return f"{value:>16.5g}" if isinstance(value, float) else f"{value!s:>16}"
+
+
+def _vp_defaults() -> dict[str, float]:
+    from dataclasses import asdict
+
+    from hexlab.mjcf import VpSettings
+
+    return asdict(VpSettings())
+
+
+def _cmd_vp(args: argparse.Namespace) -> int:
+    import sys
+
+    from hexlab.kinematics import UnreachableFootError
+    from hexlab.mjcf import VpSettings
+
+    _check_out(args.out)
+    scenario = load_scenario(args.preset, args.scenario, args.overrides)
+    try:
+        settings = VpSettings(kp=args.kp, kv=args.kv, armature=args.armature, timestep=args.timestep)
+    except ValueError as err:
+        raise CliError(f"--kp/--kv/--armature/--timestep: {err}") from None
+    try:
+        from hexlab.vp import VpError, headline, run_vp
+    except ImportError as err:  # the optional extra is missing
+        raise CliError(f"the virtual prototype needs MuJoCo ({err}): pip install 'hexlab[vp]'") from None
+    try:
+        run = run_vp(scenario, settings)
+    except UnreachableFootError as err:
+        raise CliError(str(err), EXIT_IMPOSSIBLE) from None
+    except VpError as err:
+        raise CliError(str(err), EXIT_IMPOSSIBLE) from None
+    if args.out:
+        run.combined().write(args.out)
+    text = json.dumps(run.report, indent=2)
+    if args.report:
+        args.report.write_text(text + "\n")
+    print(text)
+    print(f"virtual prototype: {headline(run.report)}", file=sys.stderr)
+    return 0
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:

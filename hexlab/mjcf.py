@@ -29,8 +29,6 @@ from xml.etree import ElementTree as ET
 import numpy as np
 from numpy.typing import NDArray
 
-from hexlab.meshes import mesh_files, write_meshes
-from hexlab.model import joint_name
 from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
@@ -113,10 +111,11 @@ def robot_mjcf(robot: Robot, settings: VpSettings = VpSettings(), mesh_dir: str 
     ground = ET.SubElement(default, "default", {"class": "ground"})
     ET.SubElement(ground, "geom", contype=str(GROUND_CONTYPE), conaffinity=str(GROUND_CONAFFINITY), condim="3",
                   priority="1", solref=settings.solref, group="0", rgba="0.70 0.65 0.56 1")
-    files = mesh_files(robot)
     if mesh_dir is not None:
+        from hexlab.meshes import mesh_files  # trimesh is slow to import; only files with visuals need it
+
         asset = ET.SubElement(root, "asset")
-        for name, filename in files.items():
+        for name, filename in mesh_files(robot).items():
             ET.SubElement(asset, "mesh", name=name, file=filename)
     world = ET.SubElement(root, "worldbody")
     if floor:
@@ -186,11 +185,18 @@ def write_mjcf(robot: Robot, path: str | os.PathLike[str], settings: VpSettings 
     The STL files go to the folder ``<stem>_meshes`` next to the file, referenced relatively, so
     the pair can be moved together. Returns the resolved path of the MJCF.
     """
+    from hexlab.meshes import write_meshes
+
     path = Path(path).resolve()
     mesh_dir = path.parent / f"{path.stem}_meshes"
     write_meshes(robot, mesh_dir)
     path.write_text(mjcf_string(robot, settings, os.path.relpath(mesh_dir, path.parent), floor=True) + "\n")
     return path
+
+
+def joint_name(leg: int, joint: int) -> str:
+    """Name of joint ``joint`` (0 coxa, 1 femur, 2 tibia) of leg ``leg`` (1..6), as in the URDF."""
+    return f"leg{leg}_{JOINT_NAMES[joint]}"
 
 
 ACTUATOR_COUNT = 36

@@ -83,6 +83,7 @@ class JobInfo(BaseModel):
     started: float | None
     finished: float | None
     kinematics_only: bool
+    vp: bool = Field(False, description="each item also ran the virtual prototype (MuJoCo)")
     swept: list[str]
     note: str | None = Field(description="why the job ended early (cancelled, interrupted: how many items finished)")
 
@@ -117,6 +118,19 @@ class JobRequest(BaseModel):
     grid: dict[str, list[Any]] | None = Field(
         None, description="sweep axes: dotted path → values; one item per point of the cartesian product")
     kinematics_only: bool = Field(False, description="skip the inverse dynamics, QP and energy")
+    vp: bool = Field(False, description="also run the virtual prototype (MuJoCo) for every item: its report "
+                                        "goes into the item's summary under 'vp', its columns (vp_f1_z, …) "
+                                        "into the item's series")
+
+
+class VpResponse(BaseModel):
+    report: dict[str, Any] = Field(description="mass_kg, vp_mass_kg, sum_fz_mean_rel, … (docs/api.md)")
+    headline: str = Field(description="the report in one line: agrees, or tips at t = …")
+    summary: dict[str, Any] = Field(description="hexlab's summary of the same run")
+
+
+VP_SYNC_MAX_S = 30.0
+"""Longest plan (s) that POST /vp simulates while the client waits; longer ones go through /jobs."""
 
 
 SERIES_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -311,7 +325,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 f"{settings.max_job_steps} steps per item), or raise time_step / lower gait.cycles"))
         with sync_slots:
             result = _run(scenario, kinematics_only)
-        return _series_response(result, fmt, re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name)[:60].strip("._") or "series")
+        return _series_response(result, fmt, _stem(scenario))
+
+    def _stem(scenario: Scenario) -> str:
+        """A file name stem from the scenario's name."""
+        return re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name)[:60].strip("._") or "series"
 
     def _run(scenario: Scenario, kinematics_only: bool) -> Result:
         from hexlab.kinematics import UnreachableFootError
@@ -327,6 +345,53 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise _unprocessable([{"loc": ["body"], "msg": f"the scenario cannot be simulated: {err}",
                                    "type": "engine_rejected"}]) from None
 
+    # ---- the virtual prototype -----------------------------------------------------------------
+    @api.post("/vp", summary="drive a scenario's plan in MuJoCo and report how well it agrees with hexlab",
+              response_model=VpResponse,
+              responses={**SERIES_RESPONSES, **_err(413, "too long a run: submit it as a job with vp: true"),
+                         **_err(422, "invalid scenario or settings, an unreachable foothold, a diverging simulation"),
+                         **_err(501, "MuJoCo is not installed on this server")})
+    def vp_one(
+        scenario: Scenario = Body(description="a scenario; missing fields take their defaults"),
+        fmt: Format = Query("json", alias="format", description="json: {report, headline, summary}; csv/parquet: "
+                                                                "hexlab's series with MuJoCo's beside it"),
+        kp: float | None = Query(None, description="servo stiffness (N·m/rad, default 300)"),
+        kv: float | None = Query(None, description="servo damping (N·m·s/rad, default 3)"),
+        timestep: float | None = Query(None, description="MuJoCo step (s, default 0.001)"),
+    ) -> Response:
+        from hexlab.mjcf import VpSettings
+
+        if scenario.steps > settings.max_sync_steps or scenario.duration > VP_SYNC_MAX_S:
+            raise HTTPException(413, detail=(
+                f"the run lasts {scenario.duration:.1f} s in {scenario.steps} time steps, more than POST {PREFIX}/vp "
+                f"simulates at once ({VP_SYNC_MAX_S:g} s, {settings.max_sync_steps} steps): submit it with POST "
+                f"{PREFIX}/jobs and \"vp\": true"))
+        given = {k: v for k, v in (("kp", kp), ("kv", kv), ("timestep", timestep)) if v is not None}
+        try:
+            vp_settings = VpSettings(**given)
+        except ValueError as err:
+            raise _unprocessable([{"loc": ["query"], "msg": f"virtual prototype settings: {err}",
+                                   "type": "value_error"}]) from None
+        with sync_slots:
+            result = _run(scenario, False)
+            run = _run_vp(scenario, result, vp_settings)
+        if fmt != "json":
+            return _series_response(run.combined(), fmt, f"vp-{_stem(scenario)}")
+        from hexlab.vp import headline
+
+        return JSONResponse({"report": run.report, "headline": headline(run.report), "summary": result.summary})
+
+    def _run_vp(scenario: Scenario, result: Result, vp_settings: Any) -> Any:
+        try:
+            from hexlab.vp import VpError, run_vp
+        except ImportError as err:
+            raise HTTPException(501, detail=f"the virtual prototype needs MuJoCo, missing on this server ({err})") from None
+        try:
+            return run_vp(scenario, vp_settings, result=result)
+        except VpError as err:
+            raise _unprocessable([{"loc": ["body"], "msg": f"the virtual prototype cannot run: {err}",
+                                   "type": "vp_failed"}]) from None
+
     # ---- jobs ---------------------------------------------------------------------------------
     @api.post("/jobs", status_code=202, response_model=JobAccepted,
               summary="submit a batch or a sweep; runs in worker processes",
@@ -335,13 +400,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                          **_err(429, "too many jobs queued or running")})
     def submit_job(request: JobRequest, response: Response) -> dict[str, Any]:
         scenarios, points, swept = _expand(request)
+        if request.vp and request.kinematics_only:
+            raise _unprocessable([{"loc": ["body", "vp"], "type": "value_error",
+                                   "msg": "vp = true needs the inverse dynamics: kinematics_only must be false"}])
         for k, s in enumerate(scenarios):
             if s.steps > settings.max_job_steps:
                 raise HTTPException(413, detail=(
                     f"item {k} has {s.steps} time steps, more than the limit {settings.max_job_steps} of this "
                     "server per job item: raise time_step or lower gait.cycles"))
         try:
-            job_id = store.create(scenarios, points, swept, request.kinematics_only, settings.max_queue)
+            job_id = store.create(scenarios, points, swept, request.kinematics_only, settings.max_queue, vp=request.vp)
         except QueueFull as err:
             raise HTTPException(429, detail=f"{err}; retry when a job has finished", headers={"Retry-After": "5"}) from None
         runner.submit(job_id)

@@ -60,7 +60,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     failed          INTEGER NOT NULL DEFAULT 0,
     kinematics_only INTEGER NOT NULL DEFAULT 0,
     swept           TEXT NOT NULL,
-    note            TEXT
+    note            TEXT,
+    vp              INTEGER NOT NULL DEFAULT 0
 );
 CREATE TABLE IF NOT EXISTS items (
     job_id   TEXT NOT NULL REFERENCES jobs(id),
@@ -98,6 +99,7 @@ class JobStore:
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.executescript(_SCHEMA)
+        self._add_vp_column()
         self.recovered = self._recover()
 
     # ---- plumbing -------------------------------------------------------------------------------
@@ -126,6 +128,13 @@ class JobStore:
         """Where the series of item ``k`` of ``job_id`` lives (the file exists once it is done)."""
         return self.jobs_dir / job_id / f"item-{k}.parquet"
 
+    def _add_vp_column(self) -> None:
+        """A store written before jobs could run the virtual prototype gets the ``vp`` column (0)."""
+        columns = {row["name"] for row in self._query("PRAGMA table_info(jobs)")}
+        if "vp" not in columns:
+            with self._lock:
+                self._db.execute("ALTER TABLE jobs ADD COLUMN vp INTEGER NOT NULL DEFAULT 0")
+
     def _recover(self) -> list[str]:
         """Mark jobs left queued/running by a previous process as interrupted; their ids."""
         ids = self.interrupt_active()
@@ -143,8 +152,10 @@ class JobStore:
 
     # ---- writes ---------------------------------------------------------------------------------
     def create(self, scenarios: list[Scenario], points: list[dict[str, Any]], swept: list[str],
-               kinematics_only: bool, max_active: int) -> str:
-        """Store a new queued job; :class:`QueueFull` if ``max_active`` jobs are already active."""
+               kinematics_only: bool, max_active: int, vp: bool = False) -> str:
+        """Store a new queued job; :class:`QueueFull` if ``max_active`` jobs are already active.
+
+        With ``vp`` every item also runs the virtual prototype (:func:`hexlab.vp.run_vp`)."""
         job_id = secrets.token_hex(8)
         items = [(job_id, k, "queued", json.dumps(p), s.model_dump_json())
                  for k, (s, p) in enumerate(zip(scenarios, points, strict=True))]
@@ -152,9 +163,9 @@ class JobStore:
             active = db.execute("SELECT COUNT(*) FROM jobs WHERE state IN ('queued', 'running')").fetchone()[0]
             if active >= max_active:
                 raise QueueFull(f"{active} jobs are queued or running, the limit of this server is {max_active}")
-            db.execute("INSERT INTO jobs (id, state, created, total, kinematics_only, swept) "
-                       "VALUES (?, 'queued', ?, ?, ?, ?)",
-                       (job_id, time.time(), len(items), int(kinematics_only), json.dumps(swept)))
+            db.execute("INSERT INTO jobs (id, state, created, total, kinematics_only, swept, vp) "
+                       "VALUES (?, 'queued', ?, ?, ?, ?, ?)",
+                       (job_id, time.time(), len(items), int(kinematics_only), json.dumps(swept), int(vp)))
             db.executemany("INSERT INTO items (job_id, k, state, point, scenario) VALUES (?, ?, ?, ?, ?)", items)
         (self.jobs_dir / job_id).mkdir(parents=True, exist_ok=True)
         return job_id
@@ -254,6 +265,11 @@ class JobStore:
                            "WHERE i.job_id = ? AND i.state = 'queued' ORDER BY i.k", (job_id,))
         return [(int(r["k"]), str(r["scenario"]), bool(r["kinematics_only"])) for r in rows]
 
+    def runs_vp(self, job_id: str) -> bool:
+        """Whether the job's items also run the virtual prototype."""
+        rows = self._query("SELECT vp FROM jobs WHERE id = ?", (job_id,))
+        return bool(rows and rows[0]["vp"])
+
     def item(self, job_id: str, k: int) -> dict[str, Any] | None:
         """Item ``k`` with its scenario JSON, or None."""
         rows = self._query("SELECT * FROM items WHERE job_id = ? AND k = ?", (job_id, k))
@@ -308,6 +324,7 @@ def _job_dict(row: sqlite3.Row) -> dict[str, Any]:
         "started": row["started"],
         "finished": row["finished"],
         "kinematics_only": bool(row["kinematics_only"]),
+        "vp": bool(row["vp"]),
         "swept": json.loads(row["swept"]),
         "note": row["note"],
     }
@@ -331,11 +348,13 @@ def _init_worker() -> None:
     import hexlab.simulate  # noqa: F401
 
 
-def run_item(scenario_json: str, kinematics_only: bool, path: str) -> dict[str, Any]:
+def run_item(scenario_json: str, kinematics_only: bool, path: str, vp: bool = False) -> dict[str, Any]:
     """Run one job item in a worker process; write its series to ``path`` (atomically, fsynced).
 
-    Returns ``{"summary": …}`` or, for a request the engine rejects (an unreachable foothold, an
-    inconsistent terrain), ``{"error": message}``. Anything else propagates as a bug.
+    With ``vp`` the virtual prototype runs too: its report is the summary's ``vp`` entry and its
+    columns join the series. Returns ``{"summary": …}`` or, for a request the engine rejects (an
+    unreachable foothold, an inconsistent terrain, a diverging simulation), ``{"error": message}``.
+    Anything else propagates as a bug.
     """
     from hexlab.kinematics import UnreachableFootError
     from hexlab.simulate import simulate
@@ -347,6 +366,15 @@ def run_item(scenario_json: str, kinematics_only: bool, path: str) -> dict[str, 
         return {"error": str(err)}
     except ValueError as err:
         return {"error": f"the scenario cannot be simulated: {err}"}
+    if vp:
+        try:
+            from hexlab.vp import VpError, run_vp
+        except ImportError as err:
+            return {"error": f"the virtual prototype needs MuJoCo, missing on this server ({err})"}
+        try:
+            result = run_vp(scenario, result=result).combined()
+        except VpError as err:
+            return {"error": f"the virtual prototype cannot run: {err}"}
     write_atomic(Path(path), result.to_parquet())
     return {"summary": result.summary}
 
@@ -494,6 +522,7 @@ class JobRunner:
                     self._queue.popleft()
 
     def _run_job(self, job_id: str) -> None:
+        vp = self.store.runs_vp(job_id)
         for k, scenario_json, kinematics_only in self.store.queued_items(job_id):
             while not self._slots.acquire(timeout=0.2):
                 if self._stopping:
@@ -510,7 +539,7 @@ class JobRunner:
             path = str(self.store.item_path(job_id, k))
             try:
                 pool = self._get_pool()
-                fut = pool.submit(run_item, scenario_json, kinematics_only, path)
+                fut = pool.submit(run_item, scenario_json, kinematics_only, path, vp)
             except Exception as err:  # pool broken or shut down between checks
                 self._slots.release()
                 if self._stopping:

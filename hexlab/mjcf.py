@@ -67,7 +67,7 @@ class VpSettings:
     friction_impratio: float = 3.0
 
     def __post_init__(self) -> None:
-        limits = {"kp": (0.0, 1e5), "kv": (0.0, 1e3), "armature": (1e-6, 1.0), "timestep": (1e-5, 0.01),
+        limits = {"kp": (0.0, 1e5), "kv": (0.0, 1e3), "armature": (1e-6, 1.0), "timestep": (1e-4, 0.01),
                   "foot_radius": (1e-4, 0.05), "contact_timeconst": (1e-4, 1.0), "contact_dampratio": (0.1, 20.0),
                   "friction_impratio": (1.0, 1000.0)}
         for name, (lo, hi) in limits.items():

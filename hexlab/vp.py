@@ -46,6 +46,10 @@ CONTACT_FORCE_N = 0.5
 """A simulated foot is in contact when the ground pushes it with more than this (N)."""
 TIP_DEG = 5.0
 """The robot has tipped at the latest once its body axis leans this far from the planned one (deg)."""
+DRIFT_M = 0.05
+"""A run whose body ends farther than this from the planned end (m) drifts, though upright."""
+DRIFT_YAW_DEG = 5.0
+"""… or turned farther than this (deg)."""
 REPORT_KEYS = ("mass_kg", "vp_mass_kg", "sum_fz_mean_rel", "sum_fz_p05_rel", "sum_fz_p95_rel",
                "stance_dfz_mean_N", "stance_fz_corr", "contact_agreement", "tracking_max_deg", "drift_m",
                "drift_yaw_deg", "tilt_max_deg", "tipped", "tipped_at_s")
@@ -316,11 +320,25 @@ def quiet_rows(t: FloatArray, contact: NDArray[np.bool_], window: float) -> NDAr
     return np.minimum(before, after) > window + 1e-9
 
 
-def headline(report: dict[str, Any]) -> str:
-    """One line for a person: whether the simulated robot tips, else how closely it agrees."""
+def verdict(report: dict[str, Any]) -> str:
+    """``"tips"``, ``"drifts"`` (the body ends more than :data:`DRIFT_M` or :data:`DRIFT_YAW_DEG`
+    from the plan: feet slipping) or ``"agrees"``."""
     if report["tipped"]:
-        return (f"tips at t = {report['tipped_at_s']:.2f} s (body tilts {report['tilt_max_deg']:.1f}°): "
+        return "tips"
+    if float(np.linalg.norm(report["drift_m"])) > DRIFT_M or abs(report["drift_yaw_deg"]) > DRIFT_YAW_DEG:
+        return "drifts"
+    return "agrees"
+
+
+def headline(report: dict[str, Any]) -> str:
+    """One line for a person: whether the simulated robot tips or drifts, else how closely it agrees."""
+    word = verdict(report)
+    if word == "tips":
+        return (f"tips at t = {report['tipped_at_s']:.2f} s (body tilts up to {report['tilt_max_deg']:.1f}°): "
                 "the plan does not balance")
+    if word == "drifts":
+        return (f"drifts: the body ends {1000 * float(np.linalg.norm(report['drift_m'])):.0f} mm and "
+                f"{report['drift_yaw_deg']:+.1f}° from the plan (the feet slip)")
     legs = [d for d in report["stance_dfz_mean_N"] if d is not None]
     return (f"agrees: ΣF_z {100 * report['sum_fz_mean_rel']:+.2f} % of m·g, stance F_z within "
             f"{max(legs, default=0.0):.2f} N per leg, joints within {report['tracking_max_deg']:.2f}°, "

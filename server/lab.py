@@ -43,6 +43,7 @@ from server.lab_run import (
     tipping_text,
 )
 from server.lab_scene import LabScene
+from server.lab_vp import VpPanel
 from server.lab_schema import CONTROL_BY_PATH, CONTROLS, Control, control_values, dropdown_choices, field_spec, snapped
 
 log = logging.getLogger("hexlab.lab")
@@ -109,6 +110,8 @@ class LabSession:
             self.speed_slider.on_update(lambda e: self._on_speed(e.target.value))
             self.time_slider = gui.add_slider("Time (s)", 0.0, 1.0, 0.02, 0.0)
             self.time_slider.on_update(lambda e: self._on_scrub(e.target.value, e.client is not None))
+        self.vp = VpPanel(self.client, self.lock, lambda: self.controller.current, self._refresh_plots,
+                          name=f"lab-{self.client.client_id}-vp")
         tabs = gui.add_tab_group()
         folders: dict[str, Any] = {}
         with tabs.add_tab("Scenario", viser.Icon.ADJUSTMENTS):
@@ -317,6 +320,7 @@ class LabSession:
             if self._aim_camera:
                 self._aim(view)
             self.scene.set_run(view)
+            self.vp.on_view(view)
             self.time = min(self.time, view.duration)
             self.time_slider.max = round(view.duration, 6)
             self.time_slider.step = view.scenario.time_step
@@ -395,8 +399,14 @@ class LabSession:
         self._notes[kind] = self.client.add_notification(title, body, color=color, auto_close_seconds=seconds)
 
     # -- plots -----------------------------------------------------------------------------------
+    def _refresh_plots(self) -> None:
+        """Redraw the plots of the complete run on screen (the tab's lock is held)."""
+        view = self.controller.current
+        if view is not None and view.complete:
+            self._update_plots(view)
+
     def _update_plots(self, view: RunView) -> None:
-        specs = plot_specs(view, self.leg)
+        specs = self.vp.extend_plots(view, plot_specs(view, self.leg))
         self._specs = specs
         gui = self.client.gui
         order = {"forces": 1, "torques": 3, "power": 4, "stability": 5}
@@ -456,6 +466,7 @@ class LabSession:
     def _pose(self, aux: bool = False, cursors: bool = True) -> None:
         """Pose the scene at ``self.time``; with ``aux`` also the slider, joint table and cursors."""
         self.frame = self.scene.show_time(self.time)
+        self.vp.show(self.frame)
         if aux:
             self._last_aux = time.perf_counter()
             view = self.controller.current
@@ -469,12 +480,15 @@ class LabSession:
     def close(self) -> None:
         self.closed = True
         self.controller.close()
+        self.vp.close()
 
 
 def _uplot_series(spec: PlotSpec) -> tuple[dict[str, Any], ...]:
     series: list[dict[str, Any]] = [{"label": "t (s)"}]
-    for label, color, scale in zip(spec.labels, spec.colors, spec.scales):
-        series.append({"label": label, "stroke": color, "width": 1.5, "scale": scale, "points": {"show": False}})
+    dashed = spec.dashed or (False,) * len(spec.labels)
+    for label, color, scale, dash in zip(spec.labels, spec.colors, spec.scales, dashed):
+        series.append({"label": label, "stroke": color, "width": 1.5, "scale": scale, "points": {"show": False},
+                       **({"dash": [6, 4]} if dash else {})})
     series.append({"label": "now", "stroke": "rgba(30,30,30,0.6)", "width": 1.2, "scale": "y", "auto": False,
                    "points": {"show": False}})
     return tuple(series)

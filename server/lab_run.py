@@ -572,6 +572,8 @@ class PlotSpec:
     scales: tuple[str, ...]
     lo: float
     hi: float
+    dashed: tuple[bool, ...] = ()
+    """Which series are drawn dashed (none when empty)."""
 
     def data(self, t_now: float | None) -> tuple[FloatArray, ...]:
         """uPlot data with a vertical cursor line at ``t_now`` (two extra samples; NaN elsewhere)."""

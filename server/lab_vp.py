@@ -41,7 +41,7 @@ FloatArray = NDArray[np.float64]
 
 GHOST_COLOR = (46, 170, 120)
 GHOST_OPACITY = 0.35
-GHOST_BESIDE_M = 0.7
+GHOST_BESIDE_M = 0.55
 """How far the ghost walks to the right of the plan (along the ground's x axis) when shown beside it (m)."""
 
 
@@ -181,9 +181,12 @@ class VpPanel:
             self.runs += 1
             self._idle()
             if ghost.matches(self.current()):
+                first = self._base is None
                 self._build(view)
                 self._frame = -1
                 self.show(self._step)
+                if first and self.beside:
+                    self._look_between(view)
                 self.headline.content = _headline_markdown(run.report, verdict(run.report), line)
                 self.refresh()
             else:
@@ -240,6 +243,16 @@ class VpPanel:
             frame.position = ghost.link_pos[k, j]
             frame.wxyz = ghost.link_wxyz[k, j]
         self._show_ghost(True)
+
+    def _look_between(self, view: RunView) -> None:
+        """Aim the camera between the robot and the ghost, backed off a third, so that both are in view."""
+        cam = self.client.camera
+        if cam.update_timestamp == 0.0:  # the browser has not reported its camera yet
+            return
+        look = np.asarray(cam.look_at) + view.plan.terrain.orientation[:, 0] * GHOST_BESIDE_M / 2.0
+        position = look + 1.35 * (np.asarray(cam.position) - np.asarray(cam.look_at))
+        cam.look_at = tuple(float(v) for v in look)
+        cam.position = tuple(float(v) for v in position)
 
     def _show_ghost(self, visible: bool) -> None:
         if self._base is not None and self._base.visible != visible:

@@ -4,6 +4,12 @@ from bench import pipeline_bench
 
 pipeline_bench.main()
 try:
+    from bench import vp_bench
+except ImportError:  # the virtual prototype needs the optional MuJoCo extra
+    pass
+else:
+    vp_bench.main()
+try:
     from bench import lab_bench
 except ImportError:  # the live-lab benchmark needs the server package
     pass

@@ -333,12 +333,14 @@ def verdict(report: dict[str, Any]) -> str:
 def headline(report: dict[str, Any]) -> str:
     """One line for a person: whether the simulated robot tips or drifts, else how closely it agrees."""
     word = verdict(report)
+    far = float(np.linalg.norm(report["drift_m"])) > DRIFT_M
+    drift = (f"the body ends {1000 * float(np.linalg.norm(report['drift_m'])):.0f} mm and "
+             f"{report['drift_yaw_deg']:+.1f}° from the plan")
     if word == "tips":
-        return (f"tips at t = {report['tipped_at_s']:.2f} s (body tilts up to {report['tilt_max_deg']:.1f}°): "
-                "the plan does not balance")
+        return (f"tips at t = {report['tipped_at_s']:.2f} s (body tilts up to {report['tilt_max_deg']:.1f}°)"
+                + (f"; {drift}" if far else ": the plan does not balance"))
     if word == "drifts":
-        return (f"drifts: the body ends {1000 * float(np.linalg.norm(report['drift_m'])):.0f} mm and "
-                f"{report['drift_yaw_deg']:+.1f}° from the plan (the feet slip)")
+        return f"drifts: {drift} (the feet slip)"
     legs = [d for d in report["stance_dfz_mean_N"] if d is not None]
     return (f"agrees: ΣF_z {100 * report['sum_fz_mean_rel']:+.2f} % of m·g, stance F_z within "
             f"{max(legs, default=0.0):.2f} N per leg, joints within {report['tracking_max_deg']:.2f}°, "

@@ -1,10 +1,8 @@
-"""A run's result: columnar time series, a summary dict, and writers for CSV, Parquet and JSON.
+"""A run's result: columnar time series, a summary dict, and writers for CSV, Parquet, Arrow and JSON.
 
-Column names and summary keys are a contract (ARCHITECTURE.md): ``t``; ``base_x/y/z`` (P0 in
-G0); ``base_qw/qx/qy/qz`` (L0 in G0); ``q{i}_coxa`` … with prefixes ``qd``, ``qdd``;
-``foot{i}_x/_y/_z``; ``contact{i}``; ``f{i}_x/_y/_z`` (ground force on foot i, N, G0);
-``tau{i}_coxa`` … (N·m, actuator on child link); ``com_x/_y/_z``; ``power_W``; ``ssm_m``,
-``nesm_m``, ``dgsm``, ``zmp_x``, ``zmp_y``. Dynamics columns are absent from kinematics-only runs.
+Column names and summary keys are a contract, each defined once with its unit, frame and meaning
+in :mod:`hexlab.columns` (and the generated docs/columns.md). Dynamics columns are absent from
+kinematics-only runs.
 """
 
 from __future__ import annotations
@@ -14,13 +12,18 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hexlab.columns import describe
 from hexlab.robot import JOINT_NAMES
 from hexlab.scenario import Scenario
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import pyarrow as pa
 
 FORMATS = ("csv", "parquet", "json")
 
@@ -58,14 +61,37 @@ class Result:
         np.savetxt(buf, table, delimiter=",", fmt="%.9g")
         return buf.getvalue()
 
-    def to_parquet(self) -> bytes:
-        """The series as a Parquet file (bytes)."""
+    def to_arrow(self) -> pa.Table:
+        """The series as an Arrow table: each field's metadata holds its ``unit``, ``frame`` and
+        ``meaning`` (:mod:`hexlab.columns`), the schema's metadata the ``scenario`` and the
+        ``summary`` as JSON."""
         import pyarrow as pa
+
+        fields = []
+        for name, values in self.series.items():
+            column = describe(name)
+            fields.append(pa.field(name, pa.from_numpy_dtype(np.asarray(values).dtype), metadata={
+                "unit": column.unit, "frame": column.frame, "meaning": column.meaning}))
+        schema = pa.schema(fields, metadata={"scenario": self.scenario.model_dump_json(),
+                                              "summary": json.dumps(self.summary)})
+        return pa.Table.from_arrays([pa.array(np.asarray(v)) for v in self.series.values()], schema=schema)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The series as a pandas DataFrame (one row per time step; units in ``df.attrs["units"]``)."""
+        try:
+            import pandas  # noqa: F401
+        except ImportError as err:
+            raise ImportError("Result.to_pandas needs pandas: pip install pandas") from err
+        frame = self.to_arrow().to_pandas()
+        frame.attrs["units"] = {name: describe(name).unit for name in self.series}
+        return frame
+
+    def to_parquet(self) -> bytes:
+        """The series as a Parquet file (bytes), with the metadata of :meth:`to_arrow`."""
         import pyarrow.parquet as pq
 
-        table = pa.table({n: np.asarray(v) for n, v in self.series.items()})
         sink = io.BytesIO()
-        pq.write_table(table, sink)
+        pq.write_table(self.to_arrow(), sink)
         return sink.getvalue()
 
     def to_json(self) -> dict[str, Any]:

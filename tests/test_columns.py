@@ -1,0 +1,60 @@
+"""Every series column and summary key is defined once (hexlab.columns) and documented."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from hexlab import presets
+from hexlab.columns import SERIES, SUMMARY, describe, markdown
+from hexlab.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    scenario = presets.load("tripod-flat").with_overrides({"gait.cycles": 1})
+    return simulate(scenario), simulate(scenario, kinematics_only=True)
+
+
+def test_docs_columns_md_is_generated_from_the_registry() -> None:
+    assert (ROOT / "docs" / "columns.md").read_text() == markdown(), \
+        "docs/columns.md is stale: run .venv/bin/python -m hexlab.columns > docs/columns.md"
+
+
+def test_every_column_and_key_of_a_run_is_defined_and_every_definition_is_used(runs) -> None:
+    full, kinematic = runs
+    defined = {name for column in SERIES for name in column.expand()}
+    assert set(full.series) == defined
+    assert set(kinematic.series) <= defined
+    keys = {c.name for c in SUMMARY}
+    assert set(full.summary) == keys
+    assert set(kinematic.summary) <= keys
+    assert describe("tau4_femur").unit == "N·m" and describe("f2_z").frame == "G0"
+    with pytest.raises(KeyError, match="f7_z"):
+        describe("f7_z")
+
+
+def test_parquet_carries_units_and_the_scenario(runs) -> None:
+    full, _ = runs
+    table = pq.read_table(io.BytesIO(full.to_parquet()))
+    assert table.schema.field("qd3_tibia").metadata[b"unit"] == "rad/s".encode()
+    assert table.schema.field("t").metadata[b"unit"] == b"s"
+    meta = table.schema.metadata
+    assert json.loads(meta[b"scenario"]) == json.loads(full.scenario.model_dump_json())
+    assert json.loads(meta[b"summary"])["P_av_W"] == pytest.approx(full.summary["P_av_W"])
+    np.testing.assert_array_equal(table.column("f1_z").to_numpy(), full.series["f1_z"])
+
+
+def test_to_pandas_keeps_units(runs) -> None:
+    pytest.importorskip("pandas")
+    full, _ = runs
+    frame = full.to_pandas()
+    assert list(frame.columns) == list(full.series) and len(frame) == full.steps
+    assert frame.attrs["units"]["power_W"] == "W"

@@ -1,7 +1,23 @@
-"""hexlab: the multibody gait lab of a six-legged robot.
+"""hexlab: the multibody gait lab of a six-legged robot (Mahapatra, Roy & Pratihar 2020, as software).
 
-The engine (this package) is pure Python on numpy, pinocchio, qpsolvers and trimesh; it never
-imports the web layer in ``server/``.
+The engine is pure Python on numpy, pinocchio, qpsolvers and trimesh; importing it never loads
+the web layer (``server/``, FastAPI, uvicorn, viser). The public surface::
+
+    import hexlab
+    result = hexlab.simulate("tripod-flat", **{"gait.duty_factor": 0.75})
+    result.summary["P_av_W"], result.to_pandas()
+    table = hexlab.sweep("tripod-flat", {"motion.speed": [0.06, 0.1, 0.14]})
+    hexlab.presets.names(), hexlab.presets.describe("book-3.3.1")
 """
 
+from hexlab import presets
+from hexlab.results import Result
+from hexlab.robot import Robot, book_robot
+from hexlab.runs import scenario_of, simulate, sweep
+from hexlab.scenario import Scenario
+from hexlab.sweep import SweepTable
+
 __version__ = "0.1.0"
+
+__all__ = ["Result", "Robot", "Scenario", "SweepTable", "book_robot", "presets", "scenario_of", "simulate",
+           "sweep", "__version__"]

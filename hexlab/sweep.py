@@ -11,12 +11,15 @@ import itertools
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hexlab.kinematics import UnreachableFootError
 from hexlab.scenario import Scenario
 from hexlab.simulate import simulate
 from hexlab.tables import flatten_summary
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
@@ -59,6 +62,26 @@ def _run_point(scenario: Scenario, kinematics_only: bool) -> tuple[dict[str, Any
         return simulate(scenario, kinematics_only=kinematics_only).summary, None
     except UnreachableFootError as err:
         return None, str(err)
+
+
+@dataclass(frozen=True)
+class SweepTable:
+    """A sweep's table: ``columns`` (swept paths, scalar summary keys, ``error``) and ``rows``."""
+
+    columns: list[str]
+    rows: list[dict[str, Any]]
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The table as a pandas DataFrame, one row per grid point, string columns kept as strings."""
+        try:
+            import pandas
+        except ImportError as err:
+            raise ImportError("SweepTable.to_pandas needs pandas: pip install pandas") from err
+        frame = pandas.DataFrame(self.rows, columns=self.columns)
+        for column in ("warnings", "error", "regeneration", "friction_model", "name"):
+            if column in frame:
+                frame[column] = frame[column].fillna("").astype(str)
+        return frame
 
 
 def sweep_table(rows: list[SweepRow], swept: list[str]) -> tuple[list[str], list[dict[str, Any]]]:

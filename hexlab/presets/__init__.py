@@ -16,6 +16,13 @@ def names() -> list[str]:
                   if p.name.endswith(".json"))
 
 
+def describe(name: str) -> str:
+    """The first sentence of preset ``name``'s description (what ``hexlab presets`` prints)."""
+    text = load(name).description.strip()
+    first = text.split(". ", 1)[0].rstrip(".")
+    return first + "." if first else ""
+
+
 def load(name: str) -> Scenario:
     """The scenario of preset ``name``; ``KeyError`` lists the known names."""
     if name not in names():

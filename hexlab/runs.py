@@ -1,0 +1,65 @@
+"""The Python API's entry points: run a scenario or a preset, alone or over a grid of values.
+
+``hexlab.simulate("tripod-flat", **{"gait.duty_factor": 0.75})`` and
+``hexlab.sweep("tripod-flat", {"motion.speed": [0.06, 0.1]})`` are what ``hexlab simulate`` and
+``hexlab sweep`` do on the command line. Overrides are dotted scenario paths; as keyword
+arguments a double underscore stands for the dot (``gait__duty_factor=0.75``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hexlab import presets
+from hexlab.results import Result
+from hexlab.scenario import Scenario
+from hexlab.simulate import simulate as _simulate
+from hexlab.sweep import SweepTable, run_sweep, sweep_scenarios, sweep_table
+
+
+def scenario_of(scenario: Scenario | str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """A scenario, or the preset of that name, with dotted-path ``overrides``.
+
+    Raises:
+        KeyError: an unknown preset or field path.
+        pydantic.ValidationError: a value out of its range (the message names field, value, limit).
+    """
+    base = presets.load(scenario) if isinstance(scenario, str) else scenario
+    pairs = {key.replace("__", "."): value for key, value in (overrides or {}).items()}
+    return base.with_overrides(pairs) if pairs else base
+
+
+def simulate(scenario: Scenario | str, /, *, kinematics_only: bool = False, **overrides: Any) -> Result:
+    """Plan and solve one run.
+
+    Args:
+        scenario: a :class:`~hexlab.scenario.Scenario` or a preset name (``hexlab.presets.names()``).
+        kinematics_only: skip the inverse dynamics, the force distribution and the energy.
+        **overrides: scenario fields by dotted path, e.g. ``**{"motion.speed": 0.12}`` or
+            ``motion__speed=0.12``.
+
+    Returns:
+        The :class:`~hexlab.results.Result`: ``series`` (one row per time step; units in
+        docs/columns.md), ``summary``, and ``to_pandas()``, ``to_arrow()``, ``to_parquet()``.
+
+    Raises:
+        hexlab.kinematics.UnreachableFootError: a foothold out of reach (names leg and time).
+        KeyError, pydantic.ValidationError: as :func:`scenario_of`.
+    """
+    return _simulate(scenario_of(scenario, overrides), kinematics_only=kinematics_only)
+
+
+def sweep(scenario: Scenario | str, grid: dict[str, list[Any]], /, *, kinematics_only: bool = False,
+          workers: int = 1, **overrides: Any) -> SweepTable:
+    """Run the cartesian product of ``grid`` (dotted path → values; the last varies fastest).
+
+    Every point is validated before any runs; a point whose footholds are out of reach keeps its
+    error in its row. ``workers`` > 1 runs the points in that many processes.
+
+    Returns:
+        A :class:`~hexlab.sweep.SweepTable`: ``columns``, ``rows`` (one dict per point: the swept
+        values, the scalar summary keys, ``error``), and ``to_pandas()``.
+    """
+    base = scenario_of(scenario, overrides)
+    rows = run_sweep(sweep_scenarios(base, grid), kinematics_only=kinematics_only, workers=workers)
+    return SweepTable(*sweep_table(rows, list(grid)))

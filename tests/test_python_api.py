@@ -1,0 +1,59 @@
+"""The Python API: ``import hexlab`` gives the engine and nothing of the web layer; docs/python.md runs."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import hexlab
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_import_hexlab_loads_no_web_layer() -> None:
+    code = ("import sys, hexlab, hexlab.cli, hexlab.commands; "
+            "hexlab.simulate('tripod-flat', gait__cycles=1, time_step=0.05); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('server', 'fastapi', 'uvicorn', 'viser', 'starlette')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_public_surface() -> None:
+    for name in ("Scenario", "Robot", "Result", "presets", "simulate", "sweep"):
+        assert hasattr(hexlab, name)
+    result = hexlab.simulate("tripod-flat", gait__cycles=1, **{"motion.speed": 0.12})
+    assert isinstance(result, hexlab.Result) and result.scenario.motion.speed == 0.12
+    same = hexlab.simulate(hexlab.presets.load("tripod-flat").with_overrides({"gait.cycles": 1, "motion.speed": 0.12}))
+    assert same.summary == result.summary
+    with pytest.raises(KeyError, match="no preset 'nope'"):
+        hexlab.simulate("nope")
+    table = hexlab.sweep("tripod-flat", {"motion.speed": [0.06, 0.1]}, gait__cycles=1, time_step=0.05)
+    assert [row["motion.speed"] for row in table.rows] == [0.06, 0.1]
+    assert table.rows[1]["P_av_W"] == pytest.approx(
+        hexlab.simulate("tripod-flat", gait__cycles=1, time_step=0.05).summary["P_av_W"])
+    assert "Book case study 3.3.1" in hexlab.presets.describe("book-3.3.1")
+
+
+def test_sweep_table_keeps_string_columns_as_strings() -> None:
+    pytest.importorskip("pandas")
+    frame = hexlab.sweep("tripod-flat", {"stance.body_height": [0.1, 0.2]}, gait__cycles=1).to_pandas()
+    assert frame["error"].tolist()[0] == "" and "cannot reach" in frame["error"].tolist()[1]
+    assert frame["warnings"].map(type).eq(str).all()
+
+
+def test_docs_python_md_runs(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "python.md").read_text(), re.S)
+    assert len(blocks) >= 5
+    script = tmp_path / "walkthrough.py"
+    script.write_text("\n".join(blocks))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path,
+                         env={**os.environ, "MPLBACKEND": "Agg"}, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "P_av = " in out.stdout and "needs μ ≥ " in out.stdout and "duty_factor" in out.stdout
+    assert (tmp_path / "forces.png").stat().st_size > 10_000 and (tmp_path / "sweep.png").stat().st_size > 10_000

@@ -47,10 +47,12 @@ def _parser() -> argparse.ArgumentParser:
 
     export = sub.add_parser("export", help="write the robot as URDF or regenerate its meshes")
     export_sub = export.add_subparsers(dest="what", required=True)
-    urdf = export_sub.add_parser("urdf", help="write the URDF (the book's meshes from assets/meshes/, a derived "
-                                              "robot's beside the URDF)")
+    urdf = export_sub.add_parser("urdf", help="write the URDF and its meshes (in meshes/ beside it, referred to "
+                                              "relatively, so the folder travels whole)")
     _robot_options(urdf)
     urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
+    urdf.add_argument("--mesh-uri", default=None, metavar="URI",
+                      help="refer to the meshes as URI/FILE instead, e.g. package://hexlab/meshes or file:///abs/dir")
     urdf.set_defaults(run=_cmd_export_urdf)
     meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
     _robot_options(meshes)
@@ -97,17 +99,11 @@ def _cmd_robot(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
-    from hexlab.meshes import MESH_DIR, write_meshes
     from hexlab.model import write_urdf
 
     if not args.output.parent.exists():
         raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
-    robot = _robot(args)
-    mesh_dir = MESH_DIR
-    if args.overrides:  # a derived robot: its own meshes, beside the URDF
-        mesh_dir = args.output.parent / f"{args.output.stem}_meshes"
-        write_meshes(robot, mesh_dir)
-    print(write_urdf(robot, args.output, mesh_dir))
+    print(write_urdf(_robot(args), args.output, args.mesh_uri))
     return 0
 
 

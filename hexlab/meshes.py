@@ -15,8 +15,10 @@ import trimesh
 
 from hexlab.robot import Robot
 
-MESH_DIR = Path(__file__).resolve().parent.parent / "assets" / "meshes"
-"""Where the committed meshes of the book's robot live."""
+_SOURCE_MESHES = Path(__file__).resolve().parent.parent / "assets" / "meshes"
+MESH_DIR = _SOURCE_MESHES if _SOURCE_MESHES.is_dir() else Path(__file__).resolve().parent / "assets" / "meshes"
+"""The book robot's meshes: ``assets/meshes/`` of a source checkout (the committed source of
+truth), or the copy an installed wheel carries inside the package (``hexlab/assets/meshes/``)."""
 
 SIDES = ("left", "right")
 LEG_PARTS = ("coxa", "femur", "tibia", "footpad")

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from hexlab.meshes import MESH_DIR, mesh_files
+from hexlab.meshes import mesh_files
 from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
@@ -34,20 +34,34 @@ def joint_name(leg: int, joint: int) -> str:
     return f"leg{leg}_{JOINT_NAMES[joint]}"
 
 
-def urdf_string(robot: Robot, mesh_dir: str | os.PathLike[str] | None = MESH_DIR) -> str:
-    """The URDF of ``robot``; visuals reference STL files in ``mesh_dir`` (None: primitives only).
+FOOT_SPHERE_RADIUS = 0.005
+"""Radius (m) of each foot's collision sphere, centred on the tip P_i3."""
+LINK_SECTION = 0.02
+"""Side (m) of the square section of the coxa, femur and tibia collision boxes."""
 
-    ``mesh_dir`` is written as given (absolute, or relative to where the URDF will live).
+
+def urdf_string(robot: Robot, mesh_prefix: str | None = "meshes") -> str:
+    """The URDF of ``robot``.
+
+    Visuals reference the STL files of :func:`hexlab.meshes.mesh_files` as ``{mesh_prefix}/{file}``
+    — a folder relative to the URDF, ``package://…`` or ``file:///…``; ``None`` draws boxes
+    instead. Collisions are simple shapes: boxes for trunk, payload and links, a sphere of
+    :data:`FOOT_SPHERE_RADIUS` at each foot. Joint limits come from
+    :meth:`hexlab.robot.Robot.joint_limits`, effort from ``torque_limit``, velocity from
+    ``joint_speed_limit``.
     """
     files = mesh_files(robot)
+    limits = robot.joint_limits()
     root = ET.Element("robot", name=f"hexlab_{robot.name}")
     base = _link(root, "base")
     _inertial(base, robot.trunk.mass, robot.trunk.com, inertia_tensor(robot.trunk.inertia))
-    _visual(base, mesh_dir, files["trunk"], robot.trunk.size, robot.trunk.center)
+    _visual(base, mesh_prefix, files["trunk"], robot.trunk.size, robot.trunk.center)
+    _collision_box(base, robot.trunk.size, robot.trunk.center)
     if robot.payload is not None:
         load = _link(root, "payload")
         _inertial(load, robot.payload.mass, robot.payload.com, inertia_tensor(robot.payload.inertia))
-        _visual(load, mesh_dir, files["payload"], robot.payload.size, robot.payload.center)
+        _visual(load, mesh_prefix, files["payload"], robot.payload.size, robot.payload.center)
+        _collision_box(load, robot.payload.size, robot.payload.center)
         _joint(root, "payload_mount", "fixed", "base", "payload", (0.0, 0.0, 0.0))
     for i in range(6):
         sigma = float(SIDE_SIGN[i])
@@ -57,25 +71,39 @@ def urdf_string(robot: Robot, mesh_dir: str | os.PathLike[str] | None = MESH_DIR
             name = joint_name(i + 1, j)
             child = f"{name}_link"
             axis = (0.0, 0.0, 1.0) if j == 0 else (0.0, 1.0, 0.0)
-            _joint(root, name, "revolute", parent, child, origin, axis, robot.torque_limit)
+            _joint(root, name, "revolute", parent, child, origin, axis,
+                   limit=(*limits[i, j], robot.torque_limit, robot.joint_speed_limit))
             body = _link(root, child)
             vector = robot.link_vectors[i, j]
             com = vector + robot.link_coms[i, j]
             _inertial(body, link.mass, com, inertia_tensor(mirrored_inertia(link.inertia, sigma)))
             part = JOINT_NAMES[j]
-            _visual(body, mesh_dir, files[f"{part}_{side}"], (abs(vector[0]), 0.02, 0.02), vector / 2.0)
+            box = (abs(float(vector[0])), LINK_SECTION, LINK_SECTION)
+            _visual(body, mesh_prefix, files[f"{part}_{side}"], box, vector / 2.0)
+            _collision_box(body, box, vector / 2.0)
             parent, origin = child, tuple(vector)
         foot = _link(root, f"leg{i + 1}_foot")
-        _visual(foot, mesh_dir, files[f"footpad_{side}"], (0.008, 0.025, 0.025), (0.0, 0.0, 0.0))
+        _visual(foot, mesh_prefix, files[f"footpad_{side}"], (0.008, 0.025, 0.025), (0.0, 0.0, 0.0))
+        sphere = ET.SubElement(foot, "collision")
+        ET.SubElement(sphere, "origin", xyz="0 0 0", rpy="0 0 0")
+        ET.SubElement(ET.SubElement(sphere, "geometry"), "sphere", radius=f"{FOOT_SPHERE_RADIUS:.9g}")
         _joint(root, f"leg{i + 1}_foot_mount", "fixed", parent, f"leg{i + 1}_foot", origin)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True)
 
 
-def write_urdf(robot: Robot, path: str | os.PathLike[str], mesh_dir: str | os.PathLike[str] = MESH_DIR) -> Path:
-    """Write the URDF to ``path``, its meshes referenced in ``mesh_dir`` relative to the file's folder."""
+def write_urdf(robot: Robot, path: str | os.PathLike[str], mesh_uri: str | None = None) -> Path:
+    """Write the URDF to ``path`` and the robot's meshes into ``meshes/`` beside it.
+
+    The URDF refers to its meshes relative to itself (``meshes/trunk.stl``), so the folder can be
+    moved or shared whole; ``mesh_uri`` (``package://hexlab/meshes``, ``file:///abs/dir``) is written
+    instead for ROS-style lookups.
+    """
+    from hexlab.meshes import write_meshes
+
     path = Path(path).resolve()
-    path.write_text(urdf_string(robot, os.path.relpath(Path(mesh_dir).resolve(), path.parent)))
+    write_meshes(robot, path.parent / "meshes")
+    path.write_text(urdf_string(robot, "meshes" if mesh_uri is None else mesh_uri.rstrip("/")))
     return path
 
 
@@ -130,7 +158,7 @@ class RobotModel:
 
 def build_model(robot: Robot) -> RobotModel:
     """Parse the URDF of ``robot`` into a floating-base pinocchio model (gravity −9.81 ẑ)."""
-    model = pin.buildModelFromXML(urdf_string(robot, mesh_dir=None), pin.JointModelFreeFlyer())
+    model = pin.buildModelFromXML(urdf_string(robot, mesh_prefix=None), pin.JointModelFreeFlyer())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81]), np.zeros(3))
     q_index = np.zeros((6, 3), dtype=np.int64)
     v_index = np.zeros((6, 3), dtype=np.int64)
@@ -161,24 +189,33 @@ def _inertial(link: ET.Element, mass: float, com: FloatArray | tuple[float, ...]
     ET.SubElement(inertial, "inertia", {k: f"{tensor[ij] + 0.0:.9g}" for k, ij in names.items()})
 
 
-def _visual(link: ET.Element, mesh_dir: str | os.PathLike[str] | None, filename: str,
+def _visual(link: ET.Element, mesh_prefix: str | None, filename: str,
             box: tuple[float, ...], center: FloatArray | tuple[float, ...]) -> None:
     visual = ET.SubElement(link, "visual")
-    if mesh_dir is None:
+    if mesh_prefix is None:
         ET.SubElement(visual, "origin", xyz=_fmt(center), rpy="0 0 0")
         ET.SubElement(ET.SubElement(visual, "geometry"), "box", size=_fmt(box))
     else:
         ET.SubElement(visual, "origin", xyz="0 0 0", rpy="0 0 0")
-        ET.SubElement(ET.SubElement(visual, "geometry"), "mesh", filename=str(Path(mesh_dir) / filename))
+        ET.SubElement(ET.SubElement(visual, "geometry"), "mesh", filename=f"{mesh_prefix}/{filename}")
 
 
-def _joint(root: ET.Element, name: str, kind: str, parent: str, child: str,
-           origin: tuple[float, ...], axis: tuple[float, ...] | None = None, effort: float = 0.0) -> None:
+def _collision_box(link: ET.Element, box: tuple[float, ...], center: FloatArray | tuple[float, ...]) -> None:
+    collision = ET.SubElement(link, "collision")
+    ET.SubElement(collision, "origin", xyz=_fmt(center), rpy="0 0 0")
+    ET.SubElement(ET.SubElement(collision, "geometry"), "box", size=_fmt(box))
+
+
+def _joint(root: ET.Element, name: str, kind: str, parent: str, child: str, origin: tuple[float, ...],
+           axis: tuple[float, ...] | None = None, limit: tuple[float, float, float, float] | None = None) -> None:
+    """A joint; ``limit`` = (lower rad, upper rad, effort N·m, velocity rad/s) for a revolute one."""
     joint = ET.SubElement(root, "joint", name=name, type=kind)
     ET.SubElement(joint, "parent", link=parent)
     ET.SubElement(joint, "child", link=child)
     ET.SubElement(joint, "origin", xyz=_fmt(origin), rpy="0 0 0")
     if axis is not None:
         ET.SubElement(joint, "axis", xyz=_fmt(axis))
-        ET.SubElement(joint, "limit", lower=f"{-np.pi:.9g}", upper=f"{np.pi:.9g}", effort=f"{effort:.9g}",
-                      velocity="20")
+    if limit is not None:
+        lower, upper, effort, velocity = limit
+        ET.SubElement(joint, "limit", lower=f"{lower:.9g}", upper=f"{upper:.9g}", effort=f"{effort:.9g}",
+                      velocity=f"{velocity:.9g}")

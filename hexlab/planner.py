@@ -29,14 +29,12 @@ from hexlab.kinematics import (
     relative_foot_motion,
 )
 from hexlab.profiles import StepSum, step, step_accel, step_rate
-from hexlab.robot import SIDE_SIGN, Robot
+from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot
 from hexlab.scenario import Scenario
 from hexlab.terrain import FlatTerrain, Terrain
 
 FloatArray = NDArray[np.float64]
 DEG = math.pi / 180.0
-COXA_WARN_DEG = 75.0
-KNEE_RANGE_DEG = (0.0, 150.0)
 
 
 @dataclass(frozen=True)
@@ -384,7 +382,7 @@ def plan(scenario: Scenario) -> MotionPlan:
         raise err.with_hint(reach_hint(scenario, err)) from None
     qd = joint_rates(robot, q, k_dot)
     qdd = joint_accelerations(robot, q, qd, k_ddot)
-    warnings += _joint_range_warnings(q, t)
+    warnings += _joint_range_warnings(robot, q, qd, t)
 
     world = terrain.orientation
     base_rot = world @ rot
@@ -554,18 +552,22 @@ def _swing_path(lift: FloatArray, land: FloatArray, t0: float, t1: float, ta: fl
     return pos, vel, acc
 
 
-def _joint_range_warnings(q: FloatArray, t: FloatArray) -> list[str]:
-    """Warnings where a joint leaves the range the book calls reasonable (spec §6.4)."""
+def _joint_range_warnings(robot: Robot, q: FloatArray, qd: FloatArray, t: FloatArray) -> list[str]:
+    """Warnings where a joint leaves its range or speed limit (:data:`hexlab.robot.JOINT_RANGES_DEG`)."""
     out = []
-    coxa = np.abs(q[..., 0]) / DEG
-    knee = SIDE_SIGN * q[..., 2] / DEG
+    limits = robot.joint_limits()
     for leg in range(6):
-        if coxa[:, leg].max() > COXA_WARN_DEG:
-            k = int(coxa[:, leg].argmax())
-            out.append(f"leg {leg + 1}: coxa angle reaches {coxa[k, leg]:.1f}° at t = {t[k]:.2f} s (beyond ±{COXA_WARN_DEG:.0f}°)")
-        lo, hi = KNEE_RANGE_DEG
-        bad = (knee[:, leg] < lo) | (knee[:, leg] > hi)
-        if bad.any():
-            k = int(np.argmax(bad))
-            out.append(f"leg {leg + 1}: knee angle {knee[k, leg]:.1f}° at t = {t[k]:.2f} s is outside [{lo:.0f}°, {hi:.0f}°]")
+        for j, name in enumerate(JOINT_NAMES):
+            lo, hi = limits[leg, j]
+            angle = q[:, leg, j]
+            bad = (angle < lo - 1e-9) | (angle > hi + 1e-9)
+            if bad.any():
+                k = int(np.argmax(bad))
+                out.append(f"leg {leg + 1}: {name} angle {angle[k] / DEG:.1f}° at t = {t[k]:.2f} s is outside "
+                           f"[{lo / DEG:.0f}°, {hi / DEG:.0f}°]")
+            fast = np.abs(qd[:, leg, j]) > robot.joint_speed_limit
+            if fast.any():
+                k = int(np.argmax(np.abs(qd[:, leg, j])))
+                out.append(f"leg {leg + 1}: {name} turns at {qd[k, leg, j]:+.1f} rad/s at t = {t[k]:.2f} s, beyond "
+                           f"the ±{robot.joint_speed_limit:g} rad/s speed limit")
     return out

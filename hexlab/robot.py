@@ -113,6 +113,8 @@ class Robot(_Frozen):
     tibia: Link
     pad_diameter: float = Field(default=0.025, gt=0.0, le=0.2, description="footpad diameter d, m")
     torque_limit: float = Field(default=6.0, gt=0.0, le=1000.0, description="actuator limit ±, N·m")
+    joint_speed_limit: float = Field(default=15.0, gt=0.0, le=1000.0,
+                                     description="actuator speed limit ±, rad/s (not from the book; see JOINT_RANGES_DEG)")
 
     @field_validator("hips")
     @classmethod
@@ -219,6 +221,17 @@ class Robot(_Frozen):
                 data["name"] = f"{data['name']}-{key}{value:g}"
         return Robot.model_validate(data)
 
+    def joint_limits(self) -> NDArray[np.float64]:
+        """Lower and upper limit (rad) of every joint, shape (6, 3, 2), with the book's signs
+        (the left legs' femur and tibia ranges are the right legs' mirrored)."""
+        out = np.zeros((6, 3, 2))
+        for j, name in enumerate(JOINT_NAMES):
+            lo, hi = np.radians(JOINT_RANGES_DEG[name])
+            for i in range(6):
+                sigma = 1.0 if j == 0 else float(SIDE_SIGN[i])
+                out[i, j] = sorted((sigma * lo, sigma * hi))
+        return out
+
     def summary(self) -> dict[str, object]:
         """A JSON-ready description: mass, legs, joints, link lengths and COM."""
         return {
@@ -238,6 +251,16 @@ class Robot(_Frozen):
             "torque_limit_Nm": self.torque_limit,
         }
 
+
+JOINT_RANGES_DEG: dict[str, tuple[float, float]] = {"coxa": (-75.0, 75.0), "femur": (-90.0, 90.0),
+                                                    "tibia": (0.0, 150.0)}
+"""Joint ranges (deg) of every leg, femur and tibia in the side-normalised sense σβ (σ = +1 on the
+right, −1 on the left). The book gives none ("limited by the geometrical structure of the robot",
+§3.2): coxa ±75° keeps the legs clear of each other and holds every crab posture (θc ≥ 20° needs
+|θ_i1| ≤ 70°); the femur turns from straight down to straight up; the knee folds from straight
+(0°) to 150° (beyond, the tibia would lie along the femur). The speed limit
+``Robot.joint_speed_limit`` (15 rad/s) is above the fastest joint of every preset (13.3 rad/s,
+stairs) and only documents the robot; hexlab warns where a plan exceeds any of these."""
 
 GRAVITY = 9.81
 """g in m/s² (dynamics spec B2: 65.73 N / 6.700 kg)."""

@@ -93,3 +93,18 @@ def test_meshes_follow_the_link_geometry(robot: Robot) -> None:
     assert all(m.is_volume for m in right.values()) or all(m.volume > 0 for m in left.values())
     trunk = body_meshes(robot)["trunk"]
     np.testing.assert_allclose(trunk.extents, robot.trunk.size)
+
+
+def test_urdf_joint_limits_effort_and_velocity_are_the_robots(exported: tuple[Path, Robot]) -> None:
+    urdf_file, robot = exported
+    model = pin.buildModelFromUrdf(str(urdf_file), pin.JointModelFreeFlyer())
+    limits = robot.joint_limits()
+    for leg in range(6):
+        for j, name in enumerate(("coxa", "femur", "tibia")):
+            joint = model.joints[model.getJointId(f"leg{leg + 1}_{name}")]
+            lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+            assert (lo, hi) == pytest.approx(tuple(limits[leg, j]))
+            assert model.effortLimit[joint.idx_v] == pytest.approx(robot.torque_limit)
+            assert model.velocityLimit[joint.idx_v] == pytest.approx(robot.joint_speed_limit)
+    # right knees bend positive, left negative (the book's σβ3 ∈ [0°, 150°])
+    assert limits[1, 2] == pytest.approx(np.radians([0.0, 150.0])) and limits[0, 2] == pytest.approx(np.radians([-150.0, 0.0]))

@@ -1,13 +1,15 @@
 """The ``hexlab`` command line: robot summary, URDF and mesh export, presets, simulation, serving.
 
 Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
-and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback.
+and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback. A closed
+pipe (``hexlab robot | head``) ends quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -26,35 +28,68 @@ class CliError(Exception):
         self.code = code
 
 
+DESCRIPTION = ("hexlab: the gait lab of a six-legged robot (the multibody model of Mahapatra, Roy & Pratihar "
+               "2020). Plan a gait, solve its inverse dynamics and foot forces, and measure energy and "
+               "stability; serve the live lab and the REST API.")
+EPILOG = """examples:
+  hexlab presets
+  hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.csv
+  hexlab sweep --preset tripod-flat --grid motion.speed=0.05,0.1 --out sweep.csv
+  hexlab schema
+  hexlab serve
+
+'hexlab COMMAND --help' describes each command."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()
+        return code
     except CliError as err:
         print(f"hexlab: error: {err}", file=sys.stderr)
         return err.code
+    except BrokenPipeError:  # the reader went away (| head): stop quietly, as other tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def command(sub: argparse._SubParsersAction, name: str, summary: str, example: str,  # type: ignore[type-arg]
+            details: str = "") -> argparse.ArgumentParser:
+    """A subcommand with a one-line ``summary`` (the list in ``hexlab --help``), a description
+    and an ``example`` in its own ``--help``."""
+    return sub.add_parser(name, help=summary, description=f"{summary}. {details}".strip(),
+                          epilog=f"example:\n  {example}", formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hexlab", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog="hexlab", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    robot = sub.add_parser("robot", help="print a JSON summary of the book's robot (or one derived from it)")
+    robot = command(sub, "robot", "print a JSON summary of the book's robot (or one derived from it)",
+                    "hexlab robot --set robot.femur_length=0.15",
+                    "Mass, legs (hips, link lengths), joints and the body COM.")
     _robot_options(robot)
     robot.set_defaults(run=_cmd_robot)
 
-    export = sub.add_parser("export", help="write the robot as URDF or regenerate its meshes")
-    export_sub = export.add_subparsers(dest="what", required=True)
-    urdf = export_sub.add_parser("urdf", help="write the URDF and its meshes (in meshes/ beside it, referred to "
-                                              "relatively, so the folder travels whole)")
+    export = command(sub, "export", "write the robot as URDF or regenerate its meshes",
+                     "hexlab export urdf -o out/robot.urdf")
+    export_sub = export.add_subparsers(dest="what", required=True, metavar="WHAT")
+    urdf = command(export_sub, "urdf", "write the URDF and its meshes",
+                   "hexlab export urdf -o out/robot.urdf && ls out/meshes",
+                   "The meshes go into meshes/ beside the URDF and are referred to relatively, so the folder "
+                   "travels whole; collision boxes and foot spheres, joint limits, effort and speed included.")
     _robot_options(urdf)
     urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
     urdf.add_argument("--mesh-uri", default=None, metavar="URI",
                       help="refer to the meshes as URI/FILE instead, e.g. package://hexlab/meshes or file:///abs/dir")
     urdf.set_defaults(run=_cmd_export_urdf)
-    meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
+    meshes = command(export_sub, "meshes", "regenerate the link meshes (STL) from the robot's parameters",
+                     "hexlab export meshes -o /tmp/meshes")
     _robot_options(meshes)
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)

@@ -10,23 +10,33 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from hexlab import presets
-from hexlab.cli import EXIT_IMPOSSIBLE, CliError
+from hexlab.cli import EXIT_IMPOSSIBLE, CliError, command
 from hexlab.scenario import Scenario, describe_errors, parse_value
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the scenario commands to the ``hexlab`` parser."""
-    pre = sub.add_parser("presets", help="list preset scenarios, or print one")
+    pre = command(sub, "presets", "list the preset scenarios with a line each, or print one",
+                  "hexlab presets --show book-3.3.1 > mine.json")
     pre.add_argument("--show", metavar="NAME", help="print this preset's scenario JSON")
     pre.set_defaults(run=_cmd_presets)
 
-    sim = sub.add_parser("simulate", help="run one scenario and print its summary as JSON")
+    schema = command(sub, "schema", "print the scenario's fields with their defaults, ranges and units",
+                     "hexlab schema | grep gait.", "Every field of a scenario by its dotted path (the paths "
+                     "of --set); --json prints the JSON Schema that the REST API validates against.")
+    schema.add_argument("--json", action="store_true", help="the JSON Schema instead of the table")
+    schema.set_defaults(run=_cmd_schema)
+
+    sim = command(sub, "simulate", "run one scenario and print its summary",
+                  "hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.parquet",
+                  "The summary is printed as JSON rounded for reading; --summary and --out keep full precision.")
     _scenario_options(sim)
     sim.add_argument("--out", type=Path, help="write the series (.csv, .parquet or .json)")
-    sim.add_argument("--summary", type=Path, help="also write the summary JSON to this file")
+    sim.add_argument("--summary", type=Path, help="also write the summary JSON (full precision) to this file")
     sim.set_defaults(run=_cmd_simulate)
 
-    sweep = sub.add_parser("sweep", help="run a scenario over a grid of values; one row per point")
+    sweep = command(sub, "sweep", "run a scenario over a grid of values; one row per point",
+                    "hexlab sweep --preset tripod-flat --grid motion.speed=0.05,0.1 --grid gait.duty_factor=0.5,0.75")
     _scenario_options(sweep)
     sweep.add_argument("--grid", action="append", required=True, metavar="PATH=V1,V2,...",
                        help="values of one field, e.g. motion.speed=0.05,0.1; several --grid make a product")
@@ -34,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
     sweep.set_defaults(run=_cmd_sweep)
 
-    serve = sub.add_parser("serve", help="run the REST API and the live lab in one process")
+    serve = command(sub, "serve", "run the REST API and the live lab in one process",
+                    "hexlab serve --port 8000 --lab-port 8080")
     serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="REST port (default 8000)")
     serve.add_argument("--lab-port", type=int, default=8080, help="live lab port (default 8080)")
@@ -61,7 +72,22 @@ def _cmd_presets(args: argparse.Namespace) -> int:
             raise CliError(str(err.args[0])) from None
         print(scenario.model_dump_json(indent=2, exclude_defaults=False))
     else:
-        print("\n".join(presets.names()))
+        width = max(len(name) for name in presets.names())
+        for name in presets.names():
+            print(f"{name:<{width}}  {presets.describe(name)}")
+    return 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from hexlab.scenario import schema_rows
+
+    if args.json:
+        print(json.dumps(Scenario.model_json_schema(), indent=2))
+        return 0
+    rows = [("field", "default", "range", "meaning (unit)")] + schema_rows()
+    widths = [max(len(row[c]) for row in rows) for c in range(3)]
+    for row in rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths)) + "  " + row[3])
     return 0
 
 
@@ -110,11 +136,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise CliError(str(err), EXIT_IMPOSSIBLE) from None
     if args.out:
         result.write(args.out)
-    text = json.dumps(result.summary, indent=2)
     if args.summary:
-        args.summary.write_text(text + "\n")
-    print(text)
+        args.summary.write_text(json.dumps(result.summary, indent=2) + "\n")
+    print(json.dumps(rounded(result.summary), indent=2, ensure_ascii=False))
     return 0
+
+
+def rounded(value: object, digits: int = 4) -> object:
+    """``value`` with every float rounded to ``digits`` significant digits, for people to read."""
+    if isinstance(value, float):
+        return float(f"{value:.{digits}g}")
+    if isinstance(value, dict):
+        return {k: rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, list):
+        return [rounded(v, digits) for v in value]
+    return value
 
 
 SWEEP_COLUMNS = ("feasible", "P_av_W", "E_s", "nesm_min_m", "dgsm_min", "tau_max_Nm")

@@ -299,6 +299,25 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def schema_rows(model: type[BaseModel] | None = None, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """(dotted path, default, range, description) of every field of the scenario, sections expanded."""
+    rows: list[tuple[str, str, str, str]] = []
+    for name, info in (model or Scenario).model_fields.items():
+        path = f"{prefix}{name}"
+        annotation = info.annotation
+        if isinstance(annotation, type) and issubclass(annotation, Section):
+            rows += schema_rows(annotation, f"{path}.")
+            continue
+        lo = next((getattr(m, a) for m in info.metadata for a in ("ge", "gt") if getattr(m, a, None) is not None), None)
+        hi = next((getattr(m, a) for m in info.metadata for a in ("le", "lt") if getattr(m, a, None) is not None), None)
+        choices = getattr(annotation, "__args__", None) if "Literal" in str(annotation) else None
+        span = " | ".join(map(str, choices)) if choices else (f"[{lo:g}, {hi:g}]" if lo is not None and hi is not None else "")
+        default = info.get_default(call_default_factory=True)
+        rows.append((path, json.dumps(default) if not isinstance(default, BaseModel) else "…", span,
+                     info.description or ""))
+    return rows
+
+
 def describe_errors(err: ValidationError) -> list[str]:
     """One line per validation error: the field path, the value and what was expected."""
     lines = []

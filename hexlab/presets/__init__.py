@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 
 from hexlab.scenario import Scenario
@@ -19,8 +20,11 @@ def names() -> list[str]:
 def describe(name: str) -> str:
     """The first sentence of preset ``name``'s description (what ``hexlab presets`` prints)."""
     text = load(name).description.strip()
-    first = text.split(". ", 1)[0].rstrip(".")
-    return first + "." if first else ""
+    for end in re.finditer(r"\.\s+(?=[A-Z(])", text):
+        word = text[:end.start()].split()[-1]
+        if len(word) > 3 or word[-1].isdigit():  # not an abbreviation such as "Ch. 5"
+            return text[:end.start() + 1]
+    return text
 
 
 def load(name: str) -> Scenario:

@@ -1,5 +1,6 @@
 # hexlab — the two commands of the README, each bootstraps .venv from uv.lock.
 #   make lab    run the live lab (viser on :8080) and the REST API (:8000) on the book's robot
+#               (runtime dependencies only); make lab HOST=0.0.0.0 PORT=8001 LAB_PORT=8081
 #   make test   install what the tests need (Python deps, Debian's chromium) and run every test
 #   make bench  benchmarks: per-stage medians per time step
 
@@ -7,21 +8,32 @@ PYTHON ?= python3
 VENV := .venv
 UV := $(PYTHON) -m uv
 HOST ?= 127.0.0.1
+PORT ?= 8000
+LAB_PORT ?= 8080
 
-.PHONY: lab test bench browser lock clean
+.PHONY: lab test bench browser lock clean uv
 
-$(VENV)/.synced: pyproject.toml uv.lock
-	$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet --disable-pip-version-check uv
-	$(UV) sync --frozen --extra dev
+uv:
+	@$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet --disable-pip-version-check uv
+
+# runtime only (make lab); the dev extra adds the test tools (make test, make bench)
+$(VENV)/.synced-runtime: pyproject.toml uv.lock | uv
+	$(UV) sync --frozen
+	rm -f $(VENV)/.synced-dev
 	touch $@
 
-lab: $(VENV)/.synced
-	$(VENV)/bin/hexlab serve --host $(HOST)
+$(VENV)/.synced-dev: pyproject.toml uv.lock | uv
+	$(UV) sync --frozen --extra dev
+	rm -f $(VENV)/.synced-runtime
+	touch $@
 
-test: $(VENV)/.synced browser
+lab: $(VENV)/.synced-runtime
+	$(VENV)/bin/hexlab serve --host $(HOST) --port $(PORT) --lab-port $(LAB_PORT)
+
+test: $(VENV)/.synced-dev browser
 	$(VENV)/bin/python -m pytest
 
-bench: $(VENV)/.synced
+bench: $(VENV)/.synced-dev
 	$(VENV)/bin/python -m bench
 
 # Browser tests drive Debian's chromium through Playwright (no browser download).

@@ -45,9 +45,14 @@ def test_derived_robots_prints_one_row_per_robot() -> None:
 def test_rest_sweep_runs_against_a_live_server(tmp_path: Path) -> None:
     proc, origin = start_server(tmp_path)
     try:
-        out = _run(str(ROOT / "examples" / "rest_sweep.py"), "--url", origin, "--cycles", "1")
+        base = _run(str(ROOT / "examples" / "rest_sweep.py"), "--url", f"{origin}/api/v1", "--cycles", "1")
+        root = _run(str(ROOT / "examples" / "rest_sweep.py"), "--url", origin, "--cycles", "1")
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)
-    assert out[0].endswith("done, 4 of 4 done")
-    assert len(out) == 2 + 4 and all(line.split()[-1] == "True" for line in out[2:])
+    for out in (base, root):  # the API base, as docs/api.md gives it, or the server's root
+        assert out[0].endswith("done, 4 of 4 done")
+        assert len(out) == 2 + 4 and all(line.split()[-1] == "True" for line in out[2:])
+    gone = subprocess.run([sys.executable, str(ROOT / "examples" / "rest_sweep.py"), "--url", origin],
+                          capture_output=True, text=True, timeout=60)
+    assert gone.returncode != 0 and "no hexlab server at" in gone.stderr and "Traceback" not in gone.stderr

@@ -32,10 +32,10 @@ class RobotSection(Section):
     other link lengths, other actuators)."""
 
     payload: bool = Field(True, description="carry the 4.244 kg payload (6.700 kg in all, else 2.456 kg)")
-    middle_hip_shift: float = Field(0.0, ge=0.0, le=0.12, description="hips S3, S4 moved outward (m): 0 rectangular, 0.1 hexagonal (§4.2.2.5)")
-    coxa_length: float = Field(0.085, ge=0.03, le=0.2, description="l_i1 (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
-    femur_length: float = Field(0.12, ge=0.05, le=0.3, description="l_i2 (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
-    tibia_length: float = Field(0.10, ge=0.05, le=0.3, description="l_i3 to the foot (m); a changed link is stretched at the same density (mass, COM, inertia follow)")
+    middle_hip_shift: float = Field(0.0, ge=0.0, le=0.12, description="middle hips moved outward (m): 0 rectangular trunk, 0.1 hexagonal (book §4.2.2.5)")
+    coxa_length: float = Field(0.085, ge=0.03, le=0.2, description="coxa length (m), l_i1; a changed link is stretched at the same density (mass, COM, inertia follow)")
+    femur_length: float = Field(0.12, ge=0.05, le=0.3, description="femur length (m), l_i2; a changed link is stretched at the same density (mass, COM, inertia follow)")
+    tibia_length: float = Field(0.10, ge=0.05, le=0.3, description="tibia length to the foot (m), l_i3; a changed link is stretched at the same density (mass, COM, inertia follow)")
     torque_limit: float = Field(6.0, ge=0.5, le=50.0, description="actuator torque limit ± (N·m)")
 
     def build(self) -> Robot:
@@ -56,11 +56,11 @@ class HeightMapGrid(Section):
 class TerrainSection(Section):
     """The ground: a height field in the terrain frame G, tilted by slope, bank and heading."""
 
-    kind: Literal["flat", "stairs", "rough", "heightmap"] = Field("flat", description="height field in G")
-    slope_deg: float = Field(0.0, ge=-40.0, le=40.0, description="α_G, slope about X (deg; + climbs along +Y)")
-    bank_deg: float = Field(0.0, ge=-40.0, le=40.0, description="β_G, bank about Y (deg)")
-    heading_deg: float = Field(0.0, ge=-180.0, le=180.0, description="θ_G, heading of G in G0 (deg)")
-    mu: float = Field(0.3, ge=0.05, le=2.0, description="static friction coefficient μ_s of the ground")
+    kind: Literal["flat", "stairs", "rough", "heightmap"] = Field("flat", description="kind of ground: flat (or a plane by slope and bank), stairs, rough, or a height map")
+    slope_deg: float = Field(0.0, ge=-40.0, le=40.0, description="slope of the ground about X, climbing along +Y when positive (deg), α_G")
+    bank_deg: float = Field(0.0, ge=-40.0, le=40.0, description="bank of the ground about Y, the side tilt (deg), β_G")
+    heading_deg: float = Field(0.0, ge=-180.0, le=180.0, description="heading of the ground's frame about the vertical (deg), θ_G")
+    mu: float = Field(0.3, ge=0.05, le=2.0, description="static friction coefficient of the ground, μ_s")
     stair_rise: float = Field(0.05, ge=0.005, le=0.08, description="stairs: rise per step (m)")
     stair_tread: float = Field(0.25, ge=0.1, le=1.0, description="stairs: tread depth (m)")
     stair_start: float = Field(0.35, ge=0.0, le=3.0, description="stairs: position of the first riser along +Y of G, measured from P0's start (motion.start_y), in m")
@@ -111,11 +111,11 @@ class GaitSection(Section):
     """The periodic wave gait: duty factor, stroke, swing shape, cycles."""
 
     duty_factor: float = Field(0.5, ge=0.5, le=0.9, description="fraction of a cycle each leg is in support (1/2 tripod, 2/3, 3/4)")
-    cycles: int = Field(3, ge=1, le=20, description="number of gait cycles n")
-    stroke: float = Field(0.08, ge=0.005, le=0.2, description="body stroke s0 during one support phase, along the motion (m); stride = s0/DF")
-    swing_height: float = Field(0.03, ge=0.0, le=0.12, description="H_min: lift above the highest ground on the swing path (m), unless Method I gives it")
-    clearance: float = Field(0.002, ge=0.0, le=0.05, description="Δh: extra clearance at the swing apex (m)")
-    swing_rise_fraction: float = Field(0.25, ge=0.05, le=0.45, description="κ: fraction of the swing spent rising (and descending)")
+    cycles: int = Field(3, ge=1, le=20, description="number of gait cycles, n")
+    stroke: float = Field(0.08, ge=0.005, le=0.2, description="body stroke during one support phase, along the motion (m), s0; the stride is s0/DF")
+    swing_height: float = Field(0.03, ge=0.0, le=0.12, description="swing lift above the highest ground on the swing path (m), H_min, unless Method I gives it")
+    clearance: float = Field(0.002, ge=0.0, le=0.05, description="extra clearance at the swing apex (m), Δh")
+    swing_rise_fraction: float = Field(0.25, ge=0.05, le=0.45, description="fraction of the swing spent rising (and descending), κ")
     foothold_rule: Literal["neutral", "stride", "stroke"] = Field(
         "neutral", description="neutral: each support centred on the foot's neutral place; stride: the book's rule, "
         "footholds from the initial stance at t = 0, each swing one stride S along the motion; stroke: the book's "
@@ -132,27 +132,27 @@ class GaitSection(Section):
 class MotionSection(Section):
     """The trunk motion: straight, crab or turning, with the book's ramps and per-cycle pulses."""
 
-    kind: Literal["straight", "crab", "turning"] = Field("straight", description="motion type")
-    speed: float = Field(0.1, ge=0.005, le=0.4, description="cruise speed of P0 along the motion (m/s)")
-    crab_angle_deg: float = Field(70.0, ge=20.0, le=90.0, description="crab: direction of motion from +Y toward +X (deg)")
+    kind: Literal["straight", "crab", "turning"] = Field("straight", description="kind of motion: straight ahead, crab (sideways at an angle) or turning on a circle")
+    speed: float = Field(0.1, ge=0.005, le=0.4, description="cruise speed of the body along its path (m/s)")
+    crab_angle_deg: float = Field(70.0, ge=20.0, le=90.0, description="crab: direction of motion from +Y toward +X (deg), θc")
     crab_relation: Literal["cot", "tan"] = Field(
         "cot", description="crab: ẏ = ẋ·cot θc (the case studies; the motion at θc from +Y) or ẋ·tan θc (Eq. 3.66 "
         "as printed; the motion at 90° − θc from +Y)")
     turn_radius: float = Field(1.5, ge=0.4, le=20.0, description="turning: radius of P0's circle (m)")
     turn_direction: Literal["left", "right"] = Field("left", description="turning: centre on the left (CCW) or right")
-    ramp_time: float = Field(0.8, ge=0.05, le=5.0, description="Δt: acceleration and deceleration ramp (s)")
-    height_rate_peak: float = Field(0.0, ge=-0.05, le=0.05, description="peak ż of the per-cycle body-height pulses (m/s)")
-    pitch_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak α̇0 of the per-cycle pulses about X, the book's pitching (rad/s)")
-    roll_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak β̇0 of the per-cycle pulses about Y, the book's rolling (rad/s)")
-    initial_pitch_deg: float = Field(0.0, ge=-20.0, le=20.0, description="α0 at t = 0, about X (deg)")
-    initial_roll_deg: float = Field(0.0, ge=-20.0, le=20.0, description="β0 at t = 0, about Y (deg)")
-    initial_yaw_deg: float = Field(0.0, ge=-180.0, le=180.0, description="θ0 at t = 0 (deg)")
+    ramp_time: float = Field(0.8, ge=0.05, le=5.0, description="time to speed up at the start and slow down at the end (s), Δt")
+    height_rate_peak: float = Field(0.0, ge=-0.05, le=0.05, description="peak rate of the per-cycle body-height pulses (m/s), ż")
+    pitch_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle pitching pulses about X (rad/s), α̇0")
+    roll_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle rolling pulses about Y (rad/s), β̇0")
+    initial_pitch_deg: float = Field(0.0, ge=-20.0, le=20.0, description="initial pitch about X (deg), α0")
+    initial_roll_deg: float = Field(0.0, ge=-20.0, le=20.0, description="initial roll about Y (deg), β0")
+    initial_yaw_deg: float = Field(0.0, ge=-180.0, le=180.0, description="initial heading (yaw) of the body (deg), θ0")
     start_height: float | None = Field(
         None, ge=0.04, le=0.25, description="height of P0 above the ground under the neutral feet at t = 0 (m), kept "
         "as the trunk follows the ground; default stance.body_height (the neutral posture). The book's case 3.3.1 "
         "prints 0.15 m, though its initial joint angles put the feet 0.109 m below P0")
-    start_x: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, x in G (m)")
-    start_y: float = Field(0.0, ge=-100.0, le=100.0, description="P0 at t = 0, y in G (m)")
+    start_x: float = Field(0.0, ge=-100.0, le=100.0, description="start position of the body origin P0, x in G (m)")
+    start_y: float = Field(0.0, ge=-100.0, le=100.0, description="start position of the body origin P0, y in G (m)")
     follow_terrain: bool = Field(True, description="keep the body height above the ground under the feet (smoothed)")
     tilt_to_ground: bool = Field(False, description="tilt the body (pitch and roll) to the plane fitted through the smoothed ground under the feet (stairs, height fields)")
 
@@ -165,7 +165,7 @@ class MotionSection(Section):
 class StanceSection(Section):
     """The neutral foot placement relative to the body, from which footholds are planned."""
 
-    body_height: float = Field(0.10922, ge=0.04, le=0.2, description="height of P0 above the ground at the feet (m)")
+    body_height: float = Field(0.10922, ge=0.04, le=0.2, description="height of the body origin P0 above the ground at the feet (m)")
     spread: float = Field(0.20915, ge=0.12, le=0.29, description="horizontal hip-to-foot distance in the leg plane (m)")
     coxa_deg: float | list[float] | None = Field(
         None, description="neutral coxa angle (deg, −60…60), one for all legs or a list of six (legs 1..6); "
@@ -190,21 +190,21 @@ class StanceSection(Section):
 class SlipSection(Section):
     """Support-phase foot slip (book §3.2.5.3): a straight line at a fixed angle, limited speed."""
 
-    speed: float = Field(0.0, ge=0.0, le=0.02, description="v_f, maximum slip speed (m/s); 0 disables slip")
-    angle_deg: float = Field(0.0, ge=-180.0, le=180.0, description="ε_s, slip direction from +X of G (deg)")
-    ramp_fraction: float = Field(0.25, ge=0.05, le=0.5, description="Δt_su as a fraction of the support phase")
+    speed: float = Field(0.0, ge=0.0, le=0.02, description="largest foot slip speed in support (m/s), v_f; 0 disables slip")
+    angle_deg: float = Field(0.0, ge=-180.0, le=180.0, description="direction of the slip from +X of G (deg), ε_s")
+    ramp_fraction: float = Field(0.25, ge=0.05, le=0.5, description="slip ramp as a fraction of the support phase, Δt_su")
 
 
 class ContactSection(Section):
     """Table 4.2: the compliant foot contact and the friction law (ADAMS defaults)."""
 
-    stiffness: float = Field(1.0e9, ge=1e3, le=1e12, description="K (N/m^e)")
-    exponent: float = Field(2.2, ge=1.0, le=3.0, description="force exponent e")
-    damping: float = Field(1.0e7, ge=0.0, le=1e9, description="C_max (N·s/m)")
-    penetration: float = Field(1.0e-5, ge=1e-7, le=1e-2, description="p, full-damping depth (m)")
-    mu_dynamic: float = Field(0.1, ge=0.01, le=1.5, description="μ_d, dynamic friction coefficient")
-    stiction_velocity: float = Field(0.01, ge=1e-4, le=0.5, description="v_s (m/s)")
-    transition_velocity: float = Field(0.1, ge=1e-3, le=1.0, description="v_d (m/s)")
+    stiffness: float = Field(1.0e9, ge=1e3, le=1e12, description="contact stiffness (N/m^e), K")
+    exponent: float = Field(2.2, ge=1.0, le=3.0, description="contact force exponent, e")
+    damping: float = Field(1.0e7, ge=0.0, le=1e9, description="largest contact damping (N·s/m), C_max")
+    penetration: float = Field(1.0e-5, ge=1e-7, le=1e-2, description="penetration at which the damping is full (m), p")
+    mu_dynamic: float = Field(0.1, ge=0.01, le=1.5, description="dynamic (sliding) friction coefficient, μ_d")
+    stiction_velocity: float = Field(0.01, ge=1e-4, le=0.5, description="slip speed below which friction is static (m/s), v_s")
+    transition_velocity: float = Field(0.1, ge=1e-3, le=1.0, description="slip speed above which friction is dynamic (m/s), v_d")
 
 
 class DynamicsSection(Section):
@@ -214,9 +214,9 @@ class DynamicsSection(Section):
     friction_model: Literal["pyramid4", "pyramid8", "cone"] = Field(
         "pyramid4", description="pyramid4: the book's inscribed four-sided pyramid (B4.54–4.58); pyramid8: eight "
         "sides, closer to the cone; cone: the exact Coulomb cone |F_t| ≤ μ F_n (second-order cone, Clarabel)")
-    impact: Literal["off", "superpose"] = Field("off", description="superpose the touchdown impact force (spec §13 A6)")
-    regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts")
-    solver: Literal["daqp", "quadprog"] = Field("daqp", description="dense QP solver (qpsolvers)")
+    impact: Literal["off", "superpose"] = Field("off", description="add the compliant touchdown impact force (book Eqs. 4.21, 4.35) on top of the distribution")
+    regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts: absolute |τq̇|, positive only, or signed")
+    solver: Literal["daqp", "quadprog"] = Field("daqp", description="dense QP solver of the force distribution (through qpsolvers; the cone model uses Clarabel)")
     contact: ContactSection = Field(default_factory=ContactSection)
 
 
@@ -227,7 +227,7 @@ class Scenario(BaseModel):
 
     name: str = Field("custom", max_length=80, description="a label")
     description: str = Field("", max_length=2000, description="what the run shows")
-    time_step: float = Field(0.02, ge=0.002, le=0.1, description="sampling step h (s)")
+    time_step: float = Field(0.02, ge=0.002, le=0.1, description="sampling time step (s), h")
     robot: RobotSection = Field(default_factory=RobotSection)
     terrain: TerrainSection = Field(default_factory=TerrainSection)
     gait: GaitSection = Field(default_factory=GaitSection)

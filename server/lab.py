@@ -41,8 +41,9 @@ from server.lab_run import (
     suggested_mu,
     summary_markdown,
     tipping_text,
+    warnings_markdown,
 )
-from server.lab_scene import LabScene
+from server.lab_scene import LabScene, legend_html
 from server.lab_schema import CONTROL_BY_PATH, CONTROLS, Control, control_values, dropdown_choices, field_spec, snapped
 
 log = logging.getLogger("hexlab.lab")
@@ -99,6 +100,12 @@ class LabSession:
         gui = self.client.gui
         gui.configure_theme(control_width="medium", show_share_button=False, brand_color=(40, 110, 220))
         self.summary = gui.add_markdown(summary_markdown(None))
+        self.warnings_folder = gui.add_folder("Warnings", expand_by_default=False, visible=False)
+        with self.warnings_folder:
+            self.warnings = gui.add_markdown("")
+        self.legend_folder = gui.add_folder("Legend", expand_by_default=True)
+        with self.legend_folder:
+            gui.add_html(legend_html())
         self.use_mu = gui.add_button("Use the μ needed", icon=viser.Icon.CHECK, visible=False,
                                      hint="set the ground's friction coefficient to the least μ this run needs")
         self.use_mu.on_click(lambda _: self.apply_suggested_mu())
@@ -130,7 +137,7 @@ class LabSession:
                 for name, label in (("forces", "Foot forces"), ("pyramids", "Friction pyramids"),
                                     ("polygon", "Support polygon"), ("com", "COM projection and ZMP"),
                                     ("trajectories", "Foot trajectories"), ("grid", "Ground grid"),
-                                    ("shadows", "Shadows (slow without a GPU)")):
+                                    ("shadows", "Shadows (slow without a GPU)"), ("legend", "Legend")):
                     box = gui.add_checkbox(label, getattr(d, name))
                     box.on_update(lambda e, name=name: self._on_display(name, e.target.value))
                 self.force_scale = gui.add_slider("Force scale (mm/N)", 0.5, 20.0, 0.5, d.force_scale * 1e3)
@@ -256,6 +263,7 @@ class LabSession:
     def _on_display(self, name: str, value: Any) -> None:
         with self.lock:
             self.scene.set_display(**{name: value})
+            self.legend_folder.visible = self.scene.display.legend
 
     def _on_leg(self, leg: int) -> None:
         with self.lock:
@@ -318,11 +326,15 @@ class LabSession:
                 self._aim(view)
             self.scene.set_run(view)
             self.time = min(self.time, view.duration)
-            self.time_slider.max = round(view.duration, 6)
+            self.time_slider.max = round(view.duration, 2)
             self.time_slider.step = view.scenario.time_step
             if view.complete:
                 self._summary_text = summary_markdown(view)
                 self.summary.content = self._summary_text
+                count, listing = warnings_markdown(view)
+                self.warnings.content = listing
+                self.warnings_folder.label = f"Warnings ({count})"
+                self.warnings_folder.visible = count > 0
                 self._offer_mu(view)
                 self._update_plots(view)
                 self._notify_feasibility(view)
@@ -488,9 +500,11 @@ def _uplot_scales(spec: PlotSpec) -> dict[str, Any]:
 
 
 def _uplot_axes(spec: PlotSpec) -> tuple[dict[str, Any], ...]:
-    axes: list[dict[str, Any]] = [{"scale": "x"}, {"scale": "y", "size": 46}]
+    axes: list[dict[str, Any]] = [{"scale": "x", "label": "time t (s)", "labelSize": 18},
+                                  {"scale": "y", "size": 46, "label": spec.y_label, "labelSize": 18}]
     if "dgsm" in spec.scales:
-        axes.append({"scale": "dgsm", "side": 1, "grid": {"show": False}, "size": 40})
+        axes.append({"scale": "dgsm", "side": 1, "grid": {"show": False}, "size": 40, "label": "DGSM (kg·m²/s)",
+                     "labelSize": 18})
     return tuple(axes)
 
 

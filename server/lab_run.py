@@ -469,14 +469,39 @@ def _fmt(value: Any, unit: str = "", digits: int = 3, scale: float = 1.0) -> str
     return f"{float(value) * scale:.{digits}g} {unit}".strip()
 
 
+def scenario_header(scenario: Scenario) -> str:
+    """One line that states the whole scenario: preset (or "custom, from" it), DF and cycles, the
+    motion with its speed and angle or radius, and the ground with its parameters."""
+    from hexlab import presets
+
+    name = scenario.name
+    if name in presets.names() and presets.load(name) != scenario:
+        name = f"custom (from {name})"
+    m, t = scenario.motion, scenario.terrain
+    motion = f"{m.kind} at {m.speed:.3g} m/s"
+    if m.kind == "crab":
+        motion += f", {m.crab_direction_deg:.3g}° from +Y"
+    elif m.kind == "turning":
+        motion = f"turning {m.turn_direction} at {m.speed:.3g} m/s on a {m.turn_radius:.3g} m radius"
+    ground = {"flat": "flat ground", "stairs": f"{t.stair_count} stairs {t.stair_direction} ({t.stair_rise * 100:.3g} cm "
+              f"rise, {t.stair_tread * 100:.3g} cm tread, from {t.stair_start:.3g} m)",
+              "rough": f"rough ground (±{t.rough_amplitude * 100:.3g} cm, {t.rough_wavelength:.3g} m wavelength)",
+              "heightmap": "a height map"}[t.kind]
+    if t.kind == "flat" and t.landing_heights is not None:
+        ground = "footholds given per leg and cycle (Method I)"
+    tilt = [f"{label} {value:.3g}°" for label, value in (("slope", t.slope_deg), ("bank", t.bank_deg)) if value]
+    ground += (", " + ", ".join(tilt) if tilt else "") + f", μ {t.mu:.3g}"
+    return f"**{name}** · DF {scenario.gait.duty_factor:.3g} · {scenario.gait.cycles} cycles · {motion} · {ground}"
+
+
 def summary_markdown(view: RunView | None, error: LabError | None = None) -> str:
-    """The summary panel: energy, margins, torque, feasibility and warnings of a run."""
+    """The summary panel: the scenario, energy, margins, torque, friction and feasibility of a run
+    (its warnings go to their own folded list, :func:`warnings_markdown`)."""
     if view is None:
         text = "*computing the first run…*"
         return text + (f"\n\n**Not run: {error.title}**" if error else "")
     sc = view.scenario
-    lines = [f"**{sc.name}** · DF {sc.gait.duty_factor:.3g} · {sc.gait.cycles} cycles · "
-             f"{sc.motion.kind} at {sc.motion.speed:.3g} m/s"]
+    lines = [scenario_header(sc)]
     if not view.complete:
         lines.append("\n*computing dynamics and stability…*")
     else:
@@ -487,7 +512,7 @@ def summary_markdown(view: RunView | None, error: LabError | None = None) -> str
             ("P_av", _fmt(s.get("P_av_W"), "W")),
             ("E_s", _fmt(s.get("E_s"))),
             ("min NESM", _fmt(s.get("nesm_min_m"), "mm", scale=1e3)),
-            ("min DGSM", _fmt(s.get("dgsm_min"))),
+            ("min DGSM", _fmt(s.get("dgsm_min"), "kg·m²/s")),
             ("max torque", _fmt(s.get("tau_max_Nm"), "N·m")),
             ("μ needed · ground", f"{mu_needed_text(s)} · {sc.terrain.mu:g}"),
             ("feasible", "yes" if feasible else "**NO**"),
@@ -498,15 +523,15 @@ def summary_markdown(view: RunView | None, error: LabError | None = None) -> str
         lines += [f"| {k} | {v} |" for k, v in rows]
         if view.note:
             lines.append(f"\n*{view.note}*")
-        warnings = list(s.get("warnings", []))
-        if warnings:
-            lines.append("\n**Warnings**")
-            lines += [f"- {w}" for w in warnings[:6]]
-            if len(warnings) > 6:
-                lines.append(f"- … and {len(warnings) - 6} more")
     if error is not None:
         lines.append(f"\n**Not run: {error.title}.** Showing the last good run.")
     return "\n".join(lines)
+
+
+def warnings_markdown(view: RunView | None) -> tuple[int, str]:
+    """The run's warnings as a markdown list, and how many there are."""
+    warnings = list(view.result.summary.get("warnings", [])) if view is not None and view.result else []
+    return len(warnings), "\n".join(f"- {w}" for w in warnings)
 
 
 def mu_needed_text(summary: dict[str, Any]) -> str:
@@ -572,6 +597,7 @@ class PlotSpec:
     scales: tuple[str, ...]
     lo: float
     hi: float
+    y_label: str = ""
 
     def data(self, t_now: float | None) -> tuple[FloatArray, ...]:
         """uPlot data with a vertical cursor line at ``t_now`` (two extra samples; NaN elsewhere)."""
@@ -605,7 +631,7 @@ def plot_specs(view: RunView, leg: int) -> dict[str, PlotSpec]:
     idx = _decimate(view)
     x = view.t[idx]
 
-    def spec(key: str, title: str, cols: list[tuple[str, str, str, float, str]]) -> PlotSpec | None:
+    def spec(key: str, title: str, cols: list[tuple[str, str, str, float, str]], y_label: str) -> PlotSpec | None:
         present = [c for c in cols if c[0] in s]
         if not present:
             return None
@@ -616,17 +642,18 @@ def plot_specs(view: RunView, leg: int) -> dict[str, PlotSpec]:
         if hi - lo < 1e-9:
             lo, hi = lo - 1.0, hi + 1.0
         return PlotSpec(key, title, x, ys, tuple(c[1] for c in present), tuple(c[2] for c in present),
-                        tuple(c[4] for c in present), lo, hi)
+                        tuple(c[4] for c in present), lo, hi, y_label)
 
     joint_css = ("#1b9e77", "#d95f02", "#7570b3")
     out = {
         "forces": spec("forces", "Foot normal forces f_z (N)",
-                       [(f"f{i}_z", f"leg {i}", LEG_CSS[i - 1], 1.0, "y") for i in range(1, 7)]),
+                       [(f"f{i}_z", f"leg {i}", LEG_CSS[i - 1], 1.0, "y") for i in range(1, 7)], "force (N)"),
         "torques": spec("torques", f"Joint torques of leg {leg} (N·m)",
-                        [(f"tau{leg}_{j}", j, joint_css[n], 1.0, "y") for n, j in enumerate(JOINT_NAMES)]),
-        "power": spec("power", "Total joint power (W)", [("power_W", "power", "#e6550d", 1.0, "y")]),
+                        [(f"tau{leg}_{j}", j, joint_css[n], 1.0, "y") for n, j in enumerate(JOINT_NAMES)],
+                        "torque (N·m)"),
+        "power": spec("power", "Total joint power (W)", [("power_W", "power", "#e6550d", 1.0, "y")], "power (W)"),
         "stability": spec("stability", "Stability: NESM, SSM (mm) · DGSM",
                           [("nesm_m", "NESM mm", "#3182bd", 1e3, "y"), ("ssm_m", "SSM mm", "#9ecae1", 1e3, "y"),
-                           ("dgsm", "DGSM", "#31a354", 1.0, "dgsm")]),
+                           ("dgsm", "DGSM", "#31a354", 1.0, "dgsm")], "margin (mm)"),
     }
     return {k: v for k, v in out.items() if v is not None}

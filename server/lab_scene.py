@@ -28,7 +28,7 @@ LINK_COLOR = (214, 218, 224)
 COXA_COLOR = (92, 100, 116)
 POLYGON_COLOR = (40, 110, 220)
 TIPPING_COLOR = (235, 30, 40)
-EDGE_COLOR = (235, 30, 40)
+EDGE_COLOR = (245, 140, 20)
 COM_COLOR = (25, 25, 25)
 ZMP_COLOR = (210, 40, 200)
 GROUND_LIFT = 0.002
@@ -46,6 +46,7 @@ class Display:
     trajectories: bool = True
     grid: bool = True
     shadows: bool = False
+    legend: bool = True
     force_scale: float = 0.006
 
 
@@ -288,6 +289,33 @@ class LabScene:
             self.zmp.position = (float(xy[0]), float(xy[1]), view.ground_z(k, xy) + GROUND_LIFT)
             zmp_on = True
         self.zmp.visible = zmp_on
+
+
+def legend_html() -> str:
+    """A compact key to the 3D view's overlays, drawn in their own colours."""
+    def css(color: tuple[int, ...]) -> str:
+        return f"rgb({color[0]},{color[1]},{color[2]})"
+
+    def line(color: str, height: int = 3) -> str:
+        return f'<span style="display:inline-block;width:18px;height:{height}px;background:{color};vertical-align:middle"></span>'
+
+    def dot(color: str) -> str:
+        return f'<span style="display:inline-block;width:9px;height:9px;border-radius:50%;background:{color}"></span>'
+
+    legs = "".join(f'<span style="color:{css(tuple(int(c) for c in LEG_COLORS[i]))}">{i + 1}</span>' for i in range(6))
+    rows = [
+        (f"<b>→</b> {legs}", "foot forces, legs 1–6"),
+        (line(css(POLYGON_COLOR)), "support polygon"),
+        (line(css(EDGE_COLOR), 5), "least-stable edge"),
+        (line(css(TIPPING_COLOR), 5), "polygon of a step that tips"),
+        (dot(css(COM_COLOR)), "centre of mass, on the ground"),
+        (dot(css(ZMP_COLOR)), "ZMP the motion needs"),
+        (line("linear-gradient(90deg," + ",".join(css(tuple(int(c) for c in LEG_COLORS[i])) for i in range(6)) + ")", 2),
+         "foot trajectories"),
+    ]
+    body = "".join(f'<tr><td style="padding:1px 6px 1px 0;white-space:nowrap">{key}</td><td>{text}</td></tr>'
+                   for key, text in rows)
+    return f'<table style="font-size:11px;line-height:1.2">{body}</table>'
 
 
 def _mesh(scene: viser.SceneApi, name: str, mesh: trimesh.Trimesh, color: tuple[int, ...],

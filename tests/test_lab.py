@@ -447,3 +447,39 @@ def test_control_ranges_come_from_the_schema() -> None:
         if control.kind == "dropdown":
             assert spec.choices, control.path
     assert field_spec("gait.duty_factor").lo == 0.5 and field_spec("gait.duty_factor").hi == 0.9
+
+
+def test_the_header_states_the_whole_scenario() -> None:
+    from server.lab_run import scenario_header
+
+    book = presets.load("book-3.3.2")
+    assert scenario_header(book).startswith("**book-3.3.2** · DF 0.75 · 3 cycles · crab at ")
+    assert "70° from +Y" in scenario_header(book) and "bank 30°" in scenario_header(book)
+    stairs = presets.load("tripod-flat").with_overrides({"terrain.kind": "stairs"})
+    text = scenario_header(stairs)
+    assert text.startswith("**custom (from tripod-flat)**") and "4 stairs up (5 cm rise, 25 cm tread" in text
+    turning = scenario_header(presets.load("turning-left"))
+    assert "turning left at 0.1 m/s on a 1.5 m radius" in turning and "flat ground" in turning
+
+
+def test_warnings_fold_into_a_counted_list_and_plots_label_their_axes(lab) -> None:
+    probe, sessions = _probe(lab, 1)
+    session = sessions[-1]
+    try:
+        session.load_preset("book-3.3.2")
+        view = _complete(session, "book-3.3.2")
+        count = len(view.result.summary["warnings"])
+        assert count >= 2
+        assert _wait(lambda: session.warnings_folder.label == f"Warnings ({count})" and session.warnings_folder.visible)
+        assert session.warnings.content.count("\n- ") == count - 1 and "Warnings" not in session.summary.content
+        from server.lab import _uplot_axes
+
+        for spec in session._specs.values():
+            axes = _uplot_axes(spec)
+            assert axes[0]["label"] == "time t (s)" and "(" in axes[1]["label"], spec.key
+        assert session.legend_folder.visible
+        session._on_display("legend", False)
+        assert not session.legend_folder.visible
+        assert session.time_slider.max == round(view.duration, 2)
+    finally:
+        probe.close()

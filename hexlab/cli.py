@@ -2,13 +2,15 @@
 virtual prototype, serving.
 
 Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
-and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback.
+and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback. A closed
+pipe (``hexlab robot | head``) ends quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -27,38 +29,76 @@ class CliError(Exception):
         self.code = code
 
 
+DESCRIPTION = ("hexlab: the gait lab of a six-legged robot (the multibody model of Mahapatra, Roy & Pratihar "
+               "2020). Plan a gait, solve its inverse dynamics and foot forces, and measure energy and "
+               "stability; serve the live lab and the REST API.")
+EPILOG = """examples:
+  hexlab presets
+  hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.csv
+  hexlab sweep --preset tripod-flat --grid motion.speed=0.05,0.1 --out sweep.csv
+  hexlab schema
+  hexlab serve
+
+'hexlab COMMAND --help' describes each command."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()
+        return code
     except CliError as err:
         print(f"hexlab: error: {err}", file=sys.stderr)
         return err.code
+    except BrokenPipeError:  # the reader went away (| head): stop quietly, as other tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def command(sub: argparse._SubParsersAction, name: str, summary: str, example: str,  # type: ignore[type-arg]
+            details: str = "") -> argparse.ArgumentParser:
+    """A subcommand with a one-line ``summary`` (the list in ``hexlab --help``), a description
+    and an ``example`` in its own ``--help``."""
+    return sub.add_parser(name, help=summary, description=f"{summary}. {details}".strip(),
+                          epilog=f"example:\n  {example}", formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hexlab", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog="hexlab", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    robot = sub.add_parser("robot", help="print a JSON summary of the book's robot (or one derived from it)")
+    robot = command(sub, "robot", "print a JSON summary of the book's robot (or one derived from it)",
+                    "hexlab robot --set robot.femur_length=0.15",
+                    "Mass, legs (hips, link lengths), joints and the body COM.")
     _robot_options(robot)
     robot.set_defaults(run=_cmd_robot)
 
-    export = sub.add_parser("export", help="write the robot as URDF or regenerate its meshes")
-    export_sub = export.add_subparsers(dest="what", required=True)
-    urdf = export_sub.add_parser("urdf", help="write the URDF (the book's meshes from assets/meshes/, a derived "
-                                              "robot's beside the URDF)")
+    export = command(sub, "export", "write the robot as URDF or MJCF, or regenerate its meshes",
+                     "hexlab export urdf -o out/robot.urdf")
+    export_sub = export.add_subparsers(dest="what", required=True, metavar="WHAT")
+    urdf = command(export_sub, "urdf", "write the URDF and its meshes",
+                   "hexlab export urdf -o out/robot.urdf && ls out/meshes",
+                   "The meshes go into meshes/ beside the URDF and are referred to relatively, so the folder "
+                   "travels whole; collision boxes and foot spheres, joint limits, effort and speed included.")
     _robot_options(urdf)
     urdf.add_argument("-o", "--output", required=True, type=Path, help="URDF file to write")
+    urdf.add_argument("--mesh-uri", default=None, metavar="URI",
+                      help="refer to the meshes as URI/FILE instead, e.g. package://hexlab/meshes or file:///abs/dir")
     urdf.set_defaults(run=_cmd_export_urdf)
-    mjcf = export_sub.add_parser("mjcf", help="write the MJCF (MuJoCo) model on a level floor, its meshes in a "
-                                              "folder beside it")
+    mjcf = command(export_sub, "mjcf", "write the MJCF (MuJoCo) model on a level floor and its meshes",
+                   "hexlab export mjcf -o out/robot.xml && python -m mujoco.viewer --mjcf out/robot.xml",
+                   "The meshes go into <stem>_meshes/ beside the file; the model loads in MuJoCo as it is, with "
+                   "a keyframe 'stance' of the book's posture, and is the robot the virtual prototype (hexlab vp) "
+                   "drives.")
     _robot_options(mjcf)
     mjcf.add_argument("-o", "--output", required=True, type=Path, help="MJCF file to write (.xml)")
     mjcf.set_defaults(run=_cmd_export_mjcf)
-    meshes = export_sub.add_parser("meshes", help="regenerate the link meshes (STL)")
+    meshes = command(export_sub, "meshes", "regenerate the link meshes (STL) from the robot's parameters",
+                     "hexlab export meshes -o /tmp/meshes")
     _robot_options(meshes)
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
@@ -103,17 +143,11 @@ def _cmd_robot(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_urdf(args: argparse.Namespace) -> int:
-    from hexlab.meshes import MESH_DIR, write_meshes
     from hexlab.model import write_urdf
 
     if not args.output.parent.exists():
         raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
-    robot = _robot(args)
-    mesh_dir = MESH_DIR
-    if args.overrides:  # a derived robot: its own meshes, beside the URDF
-        mesh_dir = args.output.parent / f"{args.output.stem}_meshes"
-        write_meshes(robot, mesh_dir)
-    print(write_urdf(robot, args.output, mesh_dir))
+    print(write_urdf(_robot(args), args.output, args.mesh_uri))
     return 0
 
 

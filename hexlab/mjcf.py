@@ -8,7 +8,7 @@ P_i3 holding the foot's contact sphere (geom ``leg{i}_foot``) and a site of that
 the book's (Table 4.1, mirrored for the left legs) about each COM, written as ``fullinertia`` in
 the link frames, exactly as the URDF writes them.
 
-Each joint carries the URDF's range (±π rad), the rotor ``armature`` and the actuator torque limit
+Each joint carries the URDF's range (:meth:`~hexlab.robot.Robot.joint_limits`), the rotor ``armature`` and the actuator torque limit
 as ``actuatorfrcrange`` (the clamp on the sum of its actuators). Two actuators drive each joint:
 a position servo ``leg{i}_{joint}_servo`` (ctrl: target angle q_ref, rad; force
 kp·(q_ref − q) − kv·q̇) and a motor ``leg{i}_{joint}_ff`` (ctrl: feed-forward torque, N·m).
@@ -48,7 +48,7 @@ class VpSettings:
         kv: servo damping, N·m·s/rad.
         armature: rotor inertia reflected to each joint, kg·m².
         timestep: MuJoCo integration step, s (semi-implicit Euler, MuJoCo's default integrator).
-        foot_radius: radius of the foot contact sphere centred at P_i3, m.
+        foot_radius: radius of the foot contact sphere centred at P_i3, m (the URDF's foot sphere).
         contact_timeconst, contact_dampratio: MuJoCo's ``solref`` of every foot–ground contact
             (s, 1): an overdamped contact, like the book's (Table 4.2), whose stiffness lets a foot
             under a third of the weight sink about 0.3 mm, as under the book's IMPACT law.
@@ -136,6 +136,7 @@ def robot_mjcf(robot: Robot, settings: VpSettings = VpSettings(), mesh_dir: str 
         _inertial(load, robot.payload.mass, robot.payload.com, inertia_tensor(robot.payload.inertia))
         if mesh_dir is not None:
             _mesh_geom(load, "payload")
+    limits = robot.joint_limits()
     for i in range(6):
         sigma = float(SIDE_SIGN[i])
         side = "left" if sigma < 0 else "right"
@@ -144,7 +145,7 @@ def robot_mjcf(robot: Robot, settings: VpSettings = VpSettings(), mesh_dir: str 
             body = ET.SubElement(parent, "body", name=f"{joint_name(i + 1, j)}_link", pos=fmt_vector(origin))
             axis = "0 0 1" if j == 0 else "0 1 0"
             ET.SubElement(body, "joint", name=joint_name(i + 1, j), type="hinge", axis=axis,
-                          range=f"{fmt_number(-np.pi)} {fmt_number(np.pi)}", armature=fmt_number(settings.armature),
+                          range=fmt_vector(limits[i, j]), armature=fmt_number(settings.armature),
                           actuatorfrcrange=f"{fmt_number(-robot.torque_limit)} {fmt_number(robot.torque_limit)}")
             vector = robot.link_vectors[i, j]
             com = vector + robot.link_coms[i, j]

@@ -93,7 +93,7 @@ def with_vp_forces(spec: PlotSpec, ghost: Ghost) -> PlotSpec:
     lo = float(min(np.nanmin(y) for y in finite))
     hi = float(max(np.nanmax(y) for y in finite))
     return PlotSpec(spec.key, "Foot normal forces f_z and ΣF_z (N) · dashed: MuJoCo", spec.x, ys, labels, colors,
-                    ("y",) * len(ys), lo, hi, dashed)
+                    ("y",) * len(ys), lo, hi, y_label=spec.y_label, dashed=dashed)
 
 
 class VpPanel:

@@ -15,7 +15,7 @@ import pytest
 
 from hexlab import presets
 from hexlab.mjcf import VpSettings, joint_name, mjcf_string
-from hexlab.model import build_model, joint_name as urdf_joint_name
+from hexlab.model import FOOT_SPHERE_RADIUS, build_model, joint_name as urdf_joint_name
 from hexlab.planner import plan
 from hexlab.robot import book_robot
 from hexlab.scenario import Scenario
@@ -81,10 +81,14 @@ def test_mjcf_mass_com_feet_and_mass_matrix_equal_the_urdf(name: str) -> None:
 def test_mjcf_joints_carry_the_urdf_limits_and_the_torque_limit() -> None:
     robot = ROBOTS["derived"].model_copy(update={"torque_limit": 4.5})
     model = mujoco.MjModel.from_xml_string(mjcf_string(robot, VpSettings(kp=120.0, kv=1.5)))
+    rm = build_model(robot)
+    assert VpSettings().foot_radius == FOOT_SPHERE_RADIUS
     for i in range(1, 7):
         for j in range(3):
             joint = model.joint(joint_name(i, j))
-            np.testing.assert_allclose(joint.range, (-np.pi, np.pi))
+            iq = rm.q_index[i - 1, j]
+            np.testing.assert_allclose(joint.range, (rm.model.lowerPositionLimit[iq], rm.model.upperPositionLimit[iq]),
+                                       atol=1e-9)
             np.testing.assert_allclose(model.jnt_actfrcrange[joint.id], (-4.5, 4.5))
             assert model.jnt_actfrclimited[joint.id]
             servo = model.actuator(f"{joint_name(i, j)}_servo")
@@ -228,8 +232,9 @@ def test_hexlab_vp_writes_series_and_report(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "hexlab.cli", "vp", "--preset", "tripod-flat", "--set", "gait.cycles=1",
                            "--out", str(out), "--report", str(report)], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    printed = json.loads(done.stdout)
-    assert tuple(printed) == REPORT_KEYS and json.loads(report.read_text()) == printed
+    printed, written = json.loads(done.stdout), json.loads(report.read_text())
+    assert tuple(printed) == REPORT_KEYS and tuple(written) == REPORT_KEYS
+    assert printed["tracking_max_deg"] == pytest.approx(written["tracking_max_deg"], rel=1e-3)  # printed rounded
     assert "virtual prototype: agrees" in done.stderr
     columns = pq.read_table(out).column_names
     assert {"t", "f1_z", "vp_f1_z", "base_x", "vp_base_x", "vp_q1_coxa", "vp_contact1"} <= set(columns)
@@ -248,3 +253,10 @@ def test_hexlab_vp_bad_input_is_one_line(args: list[str], code: int, words: str,
     assert done.returncode == code
     assert done.stderr.count("\n") == 1 and done.stderr.startswith("hexlab: error:") and words in done.stderr
     assert done.stdout == ""
+
+
+def test_every_vp_column_and_report_key_is_documented(tripod) -> None:
+    from hexlab.columns import VP_REPORT, VP_SERIES
+
+    assert set(tripod.series) == {name for column in VP_SERIES for name in column.expand()}
+    assert [c.name for c in VP_REPORT] == list(REPORT_KEYS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 
 from hexlab.scenario import Scenario
@@ -14,6 +15,16 @@ def names() -> list[str]:
     """Preset names, sorted."""
     return sorted(p.name.removesuffix(".json") for p in resources.files(__package__).iterdir()
                   if p.name.endswith(".json"))
+
+
+def describe(name: str) -> str:
+    """The first sentence of preset ``name``'s description (what ``hexlab presets`` prints)."""
+    text = load(name).description.strip()
+    for end in re.finditer(r"\.\s+(?=[A-Z(])", text):
+        word = text[:end.start()].split()[-1]
+        if len(word) > 3 or word[-1].isdigit():  # not an abbreviation such as "Ch. 5"
+            return text[:end.start() + 1]
+    return text
 
 
 def load(name: str) -> Scenario:

@@ -73,6 +73,8 @@ SERIES: tuple[Column, ...] = (
     Column("zmp_margin_m", "m", "G0 XY", "signed distance of the ZMP to the support polygon (negative: outside)"),
     Column("mu_required", "1", "terrain", "least friction coefficient for which the step is feasible, in the run's friction model (empty: no μ helps)"),
     Column("feasible", "0/1", "—", "1 if the step meets balance, friction and torque limits"),
+    Column("binding", "text", "—", "the constraints that shape the step's optimum (nonzero duals), e.g. "
+           "'L3 friction, L1 femur torque, L2 lift-off'; on an infeasible step the violated ones"),
     Column("tipping", "0/1", "—", "1 if no pushing foot forces can balance the step (the robot would tip)"),
     Column("unbalanced_force_N", "N", "L0", "norm of the force the feet cannot supply on a tipping step"),
     Column("unbalanced_moment_Nm", "N·m", "L0 about P0", "norm of the moment the feet cannot supply on a tipping step"),

@@ -30,7 +30,7 @@ from typing import Literal
 import daqp
 import numpy as np
 from numpy.typing import NDArray
-from qpsolvers import solve_qp
+from qpsolvers import Problem, solve_problem, sparse_solvers
 
 from hexlab.contact import friction_face_directions, friction_sides
 from hexlab.dynamics import AffineTorques
@@ -58,6 +58,8 @@ DAQP_INFEASIBLE = -1
 """daqp's exit flag for a problem proven infeasible (other negative flags are failures)."""
 TOLERANCE = 1e-6
 """Size (N or N·m) below which a softened row counts as met."""
+DUAL_TOLERANCE = 1e-7
+"""Multiplier ((N·m)² per N or per N·m of the row) above which a constraint counts as binding."""
 
 Model = Literal["pyramid4", "pyramid8", "cone"]
 
@@ -96,6 +98,11 @@ class Violation:
     joint: str | None = None
     value: float | None = None
 
+    def label(self) -> str:
+        """Short name of the constraint, as in :attr:`Distribution.binding` (``L3 femur torque``)."""
+        what = f"{self.joint} torque" if self.kind == "torque" else "slip" if self.kind == "slip" else "friction"
+        return f"L{self.leg} {what}"
+
     def describe(self, limit: float) -> str:
         """A one-line description, e.g. ``torque: leg 3 femur needs +7.12 N·m, limit ±6``."""
         if self.kind == "torque":
@@ -130,6 +137,7 @@ class Distribution:
     tipping: bool = False
     residual: FloatArray = field(default_factory=lambda: np.zeros(6))
     violations: list[Violation] = field(default_factory=list)
+    binding: tuple[str, ...] = ()
     friction: FrictionNeed = field(default_factory=lambda: FrictionNeed(float("nan"), None))
 
 
@@ -181,6 +189,18 @@ class _Step:
     def objective(self) -> tuple[FloatArray, FloatArray]:
         """``½ FᵀPF + qᵀF`` = ½|τ|² + ridge (up to a constant)."""
         return self.u_block.T @ self.u_block + RIDGE * np.eye(self.n), self.u_block.T @ self.v
+
+    def hard_labels(self) -> list[str]:
+        """Names of the rows of the stated problem, in :func:`_solve_stage`'s order: each foot's
+        unilateral row, the upper and lower torque rows, the friction faces (or cones)."""
+        legs = [f"L{leg + 1}" for leg in self.legs]
+        joints = [f"{legs[r // 3]} {JOINT_NAMES[r % 3]} torque" for r in range(self.n)]
+        friction = [f"{legs[j]} friction" for j in self.static for _ in range(self.sides or 0)]
+        return [f"{leg} lift-off" for leg in legs] + joints + joints + friction
+
+    def cone_labels(self) -> list[str]:
+        """Names of the cone constraints (the cone model), one per static foot."""
+        return [f"L{self.legs[j] + 1} friction" for j in self.static] if self.sides is None else []
 
     # ---- friction of given forces ------------------------------------------------------------
     def loads(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -246,23 +266,28 @@ def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConst
     if step.n == 0:  # no foot down: nothing balances the step
         return Distribution(forces=np.zeros((6, 3)), torques=affine.V.copy(), feasible=False, tipping=True,
                             residual=-affine.b_base.copy())
-    x = _solve_stage(step, feet.mu, solver, soft_limits=False, soft_balance=False)
-    feasible, tipping = x is not None, False
-    if x is None and not zmp_outside:
-        x = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=False)
-    if x is None and not feasible:
+    solved = _solve_stage(step, feet.mu, solver, soft_limits=False, soft_balance=False)
+    feasible, tipping = solved is not None, False
+    if solved is None and not zmp_outside:
+        solved = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=False)
+    if solved is None and not feasible:
         tipping = True
-        x = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=True)
-        if x is None:  # cannot happen: F = 0 meets every hard row; keep the step, report it whole
-            x = np.zeros(step.n)
+        solved = _solve_stage(step, feet.mu, solver, soft_limits=True, soft_balance=True)
+    # F = 0 meets every hard row of the tipping stage; only a solver failure leaves it unsolved
+    x = np.zeros(step.n) if solved is None else solved.x[:step.n]
     violations = [] if feasible else step.violations(x, feet.mu)
+    if feasible:
+        assert solved is not None
+        binding = solved.binding(step.hard_labels(), step.cone_labels())
+    else:
+        binding = tuple(dict.fromkeys(v.label() for v in violations)) + (("balance",) if tipping else ())
     forces = np.zeros((6, 3))
     forces[step.legs] = x.reshape(-1, 3)
     torques = affine.V + np.einsum("lij,lj->li", affine.U, forces)
     residual = step.A @ x - step.b if tipping else np.zeros(6)
     need = FrictionNeed(float("nan"), None) if tipping else _required(step, forces if feasible else None, solver)
     return Distribution(forces=forces, torques=torques, feasible=feasible and not violations and not tipping,
-                        tipping=tipping, residual=residual, violations=violations, friction=need)
+                        tipping=tipping, residual=residual, violations=violations, binding=binding, friction=need)
 
 
 def required_mu(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints, torque_limit: float,
@@ -348,15 +373,15 @@ class _FractionalProgram:
         if step.sides is None:
             cones = np.concatenate([step.cone_rows(lam), np.zeros((len(step.static), 3, 1))], axis=2)
             cones[:, 0, n] = scale
-            x = _clarabel(self.P, self.q, self.G, self.h, self.A, self.b, cones)
+            solved = _clarabel(self.P, self.q, self.G, self.h, self.A, self.b, cones)
         else:
             rows = np.hstack([step.friction_rows(lam), -np.repeat(scale, step.sides)[:, None]])
-            x = _qp(self.P, self.q, np.vstack([self.G, rows]), np.concatenate([self.h, np.zeros(len(rows))]),
-                    self.A, self.b, self.solver)
-        return None if x is None else (x[:n], float(x[n]))
+            solved = _qp(self.P, self.q, np.vstack([self.G, rows]), np.concatenate([self.h, np.zeros(len(rows))]),
+                         self.A, self.b, self.solver)
+        return None if solved is None else (solved.x[:n], float(solved.x[n]))
 
 
-def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_balance: bool) -> FloatArray | None:
+def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_balance: bool) -> _Solved | None:
     """One stage of :func:`distribute`: the stated problem, or with friction, slip and torque
     rows soft (``soft_limits``), and the balance rows soft too (``soft_balance``)."""
     n = step.n
@@ -400,36 +425,63 @@ def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_ba
         big_cones = np.concatenate([cones, np.zeros((len(cones), 3, m + c))], axis=2)
         for r in range(c):
             big_cones[r, 0, n + m + r] = 1.0
-        x = _clarabel(big_p, big_q, G, h, big_a, b, big_cones)
-    else:
-        x = _qp(big_p, big_q, G, h, big_a, b, solver)
-    return None if x is None else x[:n]
+        return _clarabel(big_p, big_q, G, h, big_a, b, big_cones)
+    return _qp(big_p, big_q, G, h, big_a, b, solver)
+
+
+@dataclass(frozen=True)
+class _Solved:
+    """A solver's answer: primal ``x``, duals ``z`` of the inequality rows (in their order) and
+    ``cone_z`` of the second-order cones (the first component of each cone's dual)."""
+
+    x: FloatArray
+    z: FloatArray
+    cone_z: FloatArray
+
+    def binding(self, labels: list[str], cone_labels: list[str]) -> tuple[str, ...]:
+        """Labels of the leading rows whose dual is nonzero (|z| > :data:`DUAL_TOLERANCE`), unique,
+        in row order."""
+        rows = [label for label, z in zip(labels, self.z) if abs(z) > DUAL_TOLERANCE]
+        rows += [label for label, z in zip(cone_labels, self.cone_z) if abs(z) > DUAL_TOLERANCE]
+        return tuple(dict.fromkeys(rows))
 
 
 def _qp(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
-        solver: str) -> FloatArray | None:
+        solver: str) -> _Solved | None:
     """``min ½xᵀPx + qᵀx`` s.t. ``Gx ≤ h``, ``Ax = b`` with a dense solver (None if infeasible).
 
     daqp is called directly (equalities as rows of sense 5): the problems are small and solved
     many times per run, and qpsolvers' conversions and checks would cost twice the solve. Where
     the active-set method fails without proving infeasibility (it cycles on a degenerate LP of
-    :func:`required_mu`, say), the interior-point solver Clarabel decides.
+    :func:`required_mu`, say), the interior-point solver Clarabel decides. Any other solver of
+    ``qpsolvers.available_solvers`` goes through ``qpsolvers.solve_problem``.
     """
     if solver != "daqp":
-        return solve_qp(P, q, G, h, A if len(A) else None, b if len(A) else None, solver=solver)
+        if solver in sparse_solvers:  # they take CSC matrices; a dense one would be converted with a warning
+            from scipy import sparse
+
+            P, G, A = sparse.csc_matrix(P), sparse.csc_matrix(G), sparse.csc_matrix(A)
+        problem = Problem(P, q, G, h, A if A.shape[0] else None, b if A.shape[0] else None)
+        solution = solve_problem(problem, solver=solver)
+        if not solution.found or solution.x is None:
+            return None
+        z = np.zeros(len(h)) if solution.z is None else np.asarray(solution.z)
+        return _Solved(np.asarray(solution.x), z, np.zeros(0))
     matrix = np.vstack([A, G]) if len(A) else G
     upper = np.concatenate([b, h])
     lower = np.concatenate([b, np.full(len(h), -1e30)])
     sense = np.zeros(len(upper), dtype=np.int32)
     sense[:len(b)] = 5
-    x, _, exitflag, _ = daqp.solve(P, q, matrix, upper, lower, sense)
+    x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense)
     if exitflag == DAQP_INFEASIBLE:
         return None
-    return np.asarray(x) if exitflag >= 1 else _clarabel(P, q, G, h, A, b, np.zeros((0, 3, len(q))))
+    if exitflag < 1:
+        return _clarabel(P, q, G, h, A, b, np.zeros((0, 3, len(q))))
+    return _Solved(np.asarray(x), np.asarray(info["lam"])[len(b):], np.zeros(0))
 
 
 def _clarabel(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray,
-              cones: FloatArray) -> FloatArray | None:
+              cones: FloatArray) -> _Solved | None:
     """As :func:`_qp` plus second-order cones ``cones[c] @ x ∈ SOC³`` (first row the bound),
     solved by Clarabel (interior point)."""
     import clarabel
@@ -446,7 +498,8 @@ def _clarabel(P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: Flo
                                       settings).solve()
     if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
         return None
-    return np.asarray(solution.x)
+    z = np.asarray(solution.z)
+    return _Solved(np.asarray(solution.x), z[len(b):len(b) + len(h)], z[len(b) + len(h):].reshape(-1, 3)[:, 0])
 
 
 def _block_diag(blocks: FloatArray) -> FloatArray:

@@ -135,6 +135,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     mu_required = np.zeros(n)
     feet_of: list[FootConstraints] = []
     holding: list[FloatArray | None] = []
+    binding: list[str] = []
     problems = _Problems(motion.t, limit)
     base_residual = np.zeros(n)
     for k, step in enumerate(steps):
@@ -151,6 +152,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
             feasible[k] = False
         mu_required[k] = dist.friction.mu
         holding.append(dist.friction.forces)
+        binding.append(", ".join(dist.binding))
         base_residual[k] = np.abs(np.einsum("lij,lj->i", step.A_base[stance], dist.forces[stance])
                                   - step.b_base - dist.residual).max()
         feet_of.append(feet)
@@ -181,6 +183,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     series["zmp_x"], series["zmp_y"] = zmp_xy.T
     series["mu_required"] = mu_required
     series["feasible"] = feasible.astype(np.int8)
+    series["binding"] = np.array(binding, dtype=str)
     series["tipping"] = tipping.astype(np.int8)
     series["unbalanced_force_N"] = np.linalg.norm(residual[:, :3], axis=1)
     series["unbalanced_moment_Nm"] = np.linalg.norm(residual[:, 3:], axis=1)

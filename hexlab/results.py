@@ -53,13 +53,17 @@ class Result:
         return len(self.series["t"])
 
     def to_csv(self) -> str:
-        """The series as CSV text with a header row."""
+        """The series as CSV text with a header row (text columns quoted where they need it)."""
         names = list(self.series)
-        table = np.column_stack([np.asarray(self.series[n], dtype=float) for n in names])
-        buf = io.StringIO()
-        buf.write(",".join(names) + "\n")
-        np.savetxt(buf, table, delimiter=",", fmt="%.9g")
-        return buf.getvalue()
+        cells = []
+        for name in names:
+            values = np.asarray(self.series[name])
+            if values.dtype.kind in "US":
+                cells.append([_csv_text(str(v)) for v in values])
+            else:
+                cells.append(np.char.mod("%.9g", values.astype(float)).tolist())
+        rows = (",".join(row) for row in zip(*cells))
+        return ",".join(names) + "\n" + "\n".join(rows) + "\n"
 
     def to_arrow(self) -> pa.Table:
         """The series as an Arrow table: each field's metadata holds its ``unit``, ``frame`` and
@@ -70,7 +74,9 @@ class Result:
         fields = []
         for name, values in self.series.items():
             column = describe(name)
-            fields.append(pa.field(name, pa.from_numpy_dtype(np.asarray(values).dtype), metadata={
+            array = np.asarray(values)
+            kind = pa.string() if array.dtype.kind in "US" else pa.from_numpy_dtype(array.dtype)
+            fields.append(pa.field(name, kind, metadata={
                 "unit": column.unit, "frame": column.frame, "meaning": column.meaning}))
         schema = pa.schema(fields, metadata={"scenario": self.scenario.model_dump_json(),
                                               "summary": json.dumps(self.summary)})
@@ -115,6 +121,11 @@ class Result:
         else:
             path.write_text(json.dumps(self.to_json()))
         return path
+
+
+def _csv_text(text: str) -> str:
+    """A CSV cell of text: quoted when it holds a comma, a quote or a line break."""
+    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
 
 
 def _finite(x: Any) -> Any:

@@ -216,8 +216,18 @@ class DynamicsSection(Section):
         "sides, closer to the cone; cone: the exact Coulomb cone |F_t| ≤ μ F_n (second-order cone, Clarabel)")
     impact: Literal["off", "superpose"] = Field("off", description="add the compliant touchdown impact force (book Eqs. 4.21, 4.35) on top of the distribution")
     regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts: absolute |τq̇|, positive only, or signed")
-    solver: Literal["daqp", "quadprog"] = Field("daqp", description="dense QP solver of the force distribution (through qpsolvers; the cone model uses Clarabel)")
+    solver: str = Field("daqp", max_length=40, description="QP solver of the force distribution: daqp (called directly) or "
+                        "any other of qpsolvers.available_solvers (quadprog, …); the cone model uses Clarabel")
     contact: ContactSection = Field(default_factory=ContactSection)
+
+    @model_validator(mode="after")
+    def _solver_installed(self) -> DynamicsSection:
+        import qpsolvers
+
+        if self.solver not in qpsolvers.available_solvers:
+            raise ValueError(f"dynamics.solver = {self.solver!r} is not installed; available: "
+                             f"{', '.join(sorted(qpsolvers.available_solvers))}")
+        return self
 
 
 class Scenario(BaseModel):

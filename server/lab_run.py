@@ -65,7 +65,8 @@ class RunView:
     ``link_pos``/``link_wxyz`` (n, 24, ·) are the poses of coxa, femur, tibia and footpad of legs
     1..6 (leg-major) in the body frame L0 from P0, ready for frames under the floating-base frame.
     ``forces`` (n, 6, 3), ``edges`` (n, 2; legs 1..6 at the least-stable support edge, 0 = none),
-    ``zmp`` (n, 2) and ``tipping`` (n,) come from the full result and are ``None`` when it lacks them.
+    ``zmp`` (n, 2), ``tipping`` (n,) and ``binding`` (n,) come from the full result and are ``None``
+    when it lacks them.
     """
 
     scenario: Scenario
@@ -85,6 +86,7 @@ class RunView:
     edges: NDArray[np.int64] | None = None
     zmp: FloatArray | None = None
     tipping: NDArray[np.bool_] | None = None
+    binding: NDArray[np.str_] | None = None
     dynamics: bool = False
     note: str = ""
     created: float = field(default_factory=time.perf_counter)
@@ -137,7 +139,8 @@ class RunView:
             edges = np.column_stack([s["nesm_edge_a"], s["nesm_edge_b"]]).astype(np.int64)
         zmp = np.column_stack([s["zmp_x"], s["zmp_y"]]).astype(float) if "zmp_x" in s and "zmp_y" in s else None
         tipping = np.asarray(s["tipping"], dtype=bool) if "tipping" in s else None
-        return replace(self, result=result, forces=forces, edges=edges, zmp=zmp, tipping=tipping,
+        binding = np.asarray(s["binding"], dtype=str) if "binding" in s else None
+        return replace(self, result=result, forces=forces, edges=edges, zmp=zmp, tipping=tipping, binding=binding,
                        dynamics=dynamics, note=note, created=time.perf_counter())
 
 

@@ -74,6 +74,8 @@ class LabScene:
         self.grid_lines: viser.LineSegmentsHandle | None = None
         self.trajectories: viser.LineSegmentsHandle | None = None
         self.footholds: viser.MeshHandle | None = None
+        self.binding_labels: dict[str, viser.LabelHandle] = {}
+        self._binding_shown: str | None = None
 
         scene.set_up_direction("+z")
         scene.configure_default_lights(enabled=True, cast_shadow=self.display.shadows)
@@ -144,7 +146,20 @@ class LabScene:
         if old is None or old.plan is not view.plan:
             self._update_trajectories(view)
             self._update_footholds(view)
+        if old is None or old.binding is not view.binding:
+            self._update_binding_labels(view)
         self._frame = -1
+
+    def _update_binding_labels(self, view: RunView) -> None:
+        """One hidden label per distinct set of binding constraints of the run; a frame shows its own
+        beside the support polygon (labels cannot change their text, so each is made once)."""
+        for label in self.binding_labels.values():
+            label.remove()
+        texts = [] if view.binding is None else sorted(set(view.binding.tolist()) - {""})
+        self.binding_labels = {text: self.scene.add_label(f"/overlay/binding_{i}", f"binding: {text}",
+                                                          visible=False)
+                               for i, text in enumerate(texts)}
+        self._binding_shown = None
 
     def _update_terrain(self, view: RunView) -> None:
         key = (view.scenario.terrain.model_dump_json(), view.bounds)
@@ -275,6 +290,15 @@ class LabScene:
                                             np.float32)
                 edge_on = True
         self.edge.visible = edge_on
+
+        text = str(view.binding[k]) if view.binding is not None and d.polygon and len(hull) >= 2 else None
+        if text != self._binding_shown and self._binding_shown in self.binding_labels:
+            self.binding_labels[self._binding_shown].visible = False
+        if text in self.binding_labels:
+            label = self.binding_labels[text]
+            label.position = tuple(float(c) for c in feet[hull].mean(axis=0) + 12 * lift[hull].mean(axis=0))
+            label.visible = True
+        self._binding_shown = text
 
         com = view.com[k]
         if d.com:

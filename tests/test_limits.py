@@ -144,3 +144,46 @@ def test_touchdown_impacts_over_the_torque_limit_are_infeasible_and_named() -> N
     tau = np.abs(np.stack([spiky.series[f"tau{i}_{j}"] for i in range(1, 7) for j in ("coxa", "femur", "tibia")], 1))
     over = (tau > 6.0 + 1e-6).any(axis=1)
     assert over.any() and np.all(spiky.series["feasible"][over] == 0)  # no torque over the limit on a feasible row
+
+
+@pytest.mark.parametrize("solver", ["daqp", "quadprog", "clarabel", "proxqp", "osqp", "highs"])
+def test_every_installed_solver_gives_the_same_golden_case(solver: str) -> None:
+    import qpsolvers
+
+    if solver not in qpsolvers.available_solvers:
+        pytest.skip(f"{solver} is not installed")
+    base = presets.load("book-3.3.2").with_overrides({"gait.cycles": 1, "terrain.mu": 0.9})
+    reference = simulate(base)
+    result = simulate(base.with_overrides({"dynamics.solver": solver}))
+    assert result.summary["feasible"] is True
+    assert result.summary["P_av_W"] == pytest.approx(reference.summary["P_av_W"], rel=1e-4)
+    assert result.summary["mu_required_max"] == pytest.approx(reference.summary["mu_required_max"], abs=1e-4)
+    np.testing.assert_allclose(result.series["f3_z"], reference.series["f3_z"], atol=1e-3)
+
+
+def test_an_unknown_solver_is_refused_with_the_installed_ones() -> None:
+    with pytest.raises(ValueError, match=r"dynamics.solver = 'gurobi' is not installed; available: .*daqp"):
+        presets.load("tripod-flat").with_overrides({"dynamics.solver": "gurobi"})
+
+
+def test_binding_rows_are_the_active_ones() -> None:
+    """Second route: a row named binding (nonzero dual) is one the forces sit on."""
+    scenario = presets.load("book-3.3.2").with_overrides({"gait.cycles": 1, "terrain.mu": 0.9, "robot.torque_limit": 2.05})
+    result = simulate(scenario)
+    s = result.series
+    forces = result.extras["forces"]
+    torques = result.extras["torques"]
+    seen_torque = seen_friction = 0
+    for k in np.flatnonzero(s["feasible"]):
+        for item in filter(None, str(s["binding"][k]).split(", ")):
+            leg = int(item[1]) - 1
+            if item.endswith(" torque"):
+                joint = ("coxa", "femur", "tibia").index(item.split()[1])
+                assert abs(torques[k, leg, joint]) == pytest.approx(2.05, abs=1e-6)
+                seen_torque += 1
+            elif item.endswith(" friction"):  # on a face of the pyramid, in the terrain frame of the bank
+                local = terrain_basis(result.extras["plan"].terrain.orientation @ [0.0, 0.0, 1.0]).T @ forces[k, leg]
+                assert max(abs(local[0]), abs(local[1])) == pytest.approx(0.9 / np.sqrt(2.0) * local[2], abs=1e-6)
+                seen_friction += 1
+    assert seen_torque > 10 and seen_friction > 10
+    assert all("balance" in str(b) for b in s["binding"][s["tipping"] == 1])

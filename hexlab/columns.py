@@ -1,7 +1,7 @@
 """The one definition of every series column and summary key: name, unit, frame, meaning.
 
 The writers (CSV, Parquet, Arrow: units in the field metadata), the generated reference
-``docs/columns.md`` (``python -m hexlab.columns``) and the REST schema all read it from here.
+``docs/columns.md`` (``hexlab columns > docs/columns.md``) and the REST schema all read it from here.
 Frames: G0 is the world (Z up, gravity −Z), L0 the body frame at P0; "—" where none applies.
 Per-leg columns have i = 1..6 (1 front-left, 2 front-right, 3 middle-left, 4 middle-right,
 5 rear-left, 6 rear-right); per-joint columns coxa (yaw), femur and tibia (pitch).
@@ -138,7 +138,7 @@ def markdown() -> str:
              "i = 1..6 (1 front-left, 2 front-right, 3 middle-left, 4 middle-right, 5 rear-left, 6 rear-right);",
              "per-joint columns end in coxa (yaw), femur and tibia (pitch). Dynamics columns (from `f{i}_x` on)",
              "are absent from kinematics-only runs.", "",
-             "This page is generated from `hexlab/columns.py` (`python -m hexlab.columns > docs/columns.md`);",
+             "This page is generated from `hexlab/columns.py` (`hexlab columns > docs/columns.md`);",
              "a test fails when it is stale.", ""]
     for title, table in (("Series columns (one row per time step)", SERIES), ("Summary keys", SUMMARY)):
         lines += [f"## {title}", "", "| name | unit | frame | meaning |", "|---|---|---|---|"]
@@ -146,6 +146,3 @@ def markdown() -> str:
         lines.append("")
     return "\n".join(lines)
 
-
-if __name__ == "__main__":
-    print(markdown(), end="")

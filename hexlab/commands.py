@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     schema.add_argument("--json", action="store_true", help="the JSON Schema instead of the table")
     schema.set_defaults(run=_cmd_schema)
 
+    cols = command(sub, "columns", "print every result column and summary key with its unit, frame and meaning",
+                   "hexlab columns > docs/columns.md", "The reference page of a run's series and summary, as markdown.")
+    cols.set_defaults(run=_cmd_columns)
+
     sim = command(sub, "simulate", "run one scenario and print its summary",
                   "hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.parquet",
                   "The summary is printed as JSON rounded for reading; --summary and --out keep full precision.")
@@ -75,6 +79,13 @@ def _cmd_presets(args: argparse.Namespace) -> int:
         width = max(len(name) for name in presets.names())
         for name in presets.names():
             print(f"{name:<{width}}  {presets.describe(name)}")
+    return 0
+
+
+def _cmd_columns(args: argparse.Namespace) -> int:
+    from hexlab.columns import markdown
+
+    print(markdown(), end="")
     return 0
 
 

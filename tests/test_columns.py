@@ -25,7 +25,7 @@ def runs():
 
 def test_docs_columns_md_is_generated_from_the_registry() -> None:
     assert (ROOT / "docs" / "columns.md").read_text() == markdown(), \
-        "docs/columns.md is stale: run .venv/bin/python -m hexlab.columns > docs/columns.md"
+        "docs/columns.md is stale: run .venv/bin/hexlab columns > docs/columns.md"
 
 
 def test_every_column_and_key_of_a_run_is_defined_and_every_definition_is_used(runs) -> None:

@@ -1,7 +1,7 @@
 """The one definition of every series column and summary key: name, unit, frame, meaning.
 
 The writers (CSV, Parquet, Arrow: units in the field metadata), the generated reference
-``docs/columns.md`` (``python -m hexlab.columns``) and the REST schema all read it from here.
+``docs/columns.md`` (``hexlab columns > docs/columns.md``) and the REST schema all read it from here.
 Frames: G0 is the world (Z up, gravity −Z), L0 the body frame at P0; "—" where none applies.
 Per-leg columns have i = 1..6 (1 front-left, 2 front-right, 3 middle-left, 4 middle-right,
 5 rear-left, 6 rear-right); per-joint columns coxa (yaw), femur and tibia (pitch).
@@ -73,6 +73,8 @@ SERIES: tuple[Column, ...] = (
     Column("zmp_margin_m", "m", "G0 XY", "signed distance of the ZMP to the support polygon (negative: outside)"),
     Column("mu_required", "1", "terrain", "least friction coefficient for which the step is feasible, in the run's friction model (empty: no μ helps)"),
     Column("feasible", "0/1", "—", "1 if the step meets balance, friction and torque limits"),
+    Column("binding", "text", "—", "the constraints that shape the step's optimum (nonzero duals), e.g. "
+           "'L3 friction, L1 femur torque, L2 lift-off'; on an infeasible step the violated ones"),
     Column("tipping", "0/1", "—", "1 if no pushing foot forces can balance the step (the robot would tip)"),
     Column("unbalanced_force_N", "N", "L0", "norm of the force the feet cannot supply on a tipping step"),
     Column("unbalanced_moment_Nm", "N·m", "L0 about P0", "norm of the moment the feet cannot supply on a tipping step"),
@@ -172,7 +174,7 @@ def markdown() -> str:
              "i = 1..6 (1 front-left, 2 front-right, 3 middle-left, 4 middle-right, 5 rear-left, 6 rear-right);",
              "per-joint columns end in coxa (yaw), femur and tibia (pitch). Dynamics columns (from `f{i}_x` on)",
              "are absent from kinematics-only runs.", "",
-             "This page is generated from `hexlab/columns.py` (`python -m hexlab.columns > docs/columns.md`);",
+             "This page is generated from `hexlab/columns.py` (`hexlab columns > docs/columns.md`);",
              "a test fails when it is stale.", ""]
     for title, table in (("Series columns (one row per time step)", SERIES), ("Summary keys", SUMMARY),
                          ("Virtual prototype: series columns beside the run's (`hexlab vp --out`)", VP_SERIES),
@@ -183,6 +185,3 @@ def markdown() -> str:
         lines.append("")
     return "\n".join(lines)
 
-
-if __name__ == "__main__":
-    print(markdown(), end="")

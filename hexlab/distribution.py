@@ -244,7 +244,7 @@ class _Step:
 
 
 def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints,
-               torque_limit: float, solver: str = "daqp", zmp_outside: bool = False) -> Distribution:
+               torque_limit: float, *, solver: str = "daqp", zmp_outside: bool = False) -> Distribution:
     """Solve the torque-minimising force distribution of one step (see the module docstring).
 
     Args:
@@ -291,7 +291,7 @@ def distribute(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConst
 
 
 def required_mu(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints, torque_limit: float,
-                model: Model | None = None, start: FloatArray | None = None, solver: str = "daqp") -> FrictionNeed:
+                *, model: Model | None = None, start: FloatArray | None = None, solver: str = "daqp") -> FrictionNeed:
     """The least friction coefficient μ* for which the step's problem is feasible.
 
     Same feet, slip rows and torque limits as :func:`distribute`, friction in ``model``
@@ -303,8 +303,14 @@ def required_mu(affine: AffineTorques, stance: NDArray[np.bool_], feet: FootCons
     :data:`MU_TOLERANCE` (in practice two to six programs).
 
     Args:
-        start: forces (6, 3) that meet every other row of the step (e.g. its feasible optimum),
-            whose ratio starts the iteration; else it starts from the constraints alone.
+        affine: the step's torque map τ = V + U·F and base balance rows.
+        stance: (6,) which feet are in support.
+        feet: μ, terrain frames (G0) and slip rows of the feet.
+        torque_limit: τ_max (N·m), the same for every joint.
+        model: the friction model to answer in (default ``feet.model``).
+        start: forces (6, 3) G0 N that meet every other row of the step (e.g. its feasible
+            optimum), whose ratio starts the iteration; else it starts from the constraints alone.
+        solver: the LP solver (as :func:`distribute`).
 
     Returns:
         μ* (≥ 0, at most :data:`MU_CAP`) with forces that reach it; ``nan`` where no μ makes the

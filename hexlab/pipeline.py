@@ -142,7 +142,7 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
         stance = motion.contact[k]
         feet = FootConstraints(basis=basis[k], mu=terrain.mu, model=model,
                                slip_rows=None if slip_rows is None else slip_rows[k])
-        dist = distribute(step, stance, feet, limit, solver, zmp_outside=bool(margins["zmp_margin_m"][k] < 0.0))
+        dist = distribute(step, stance, feet, limit, solver=solver, zmp_outside=bool(margins["zmp_margin_m"][k] < 0.0))
         forces[k], torques[k] = dist.forces, dist.torques
         feasible[k], tipping[k], residual[k] = dist.feasible, dist.tipping, dist.residual
         problems.add(k, dist.violations)

@@ -58,7 +58,7 @@ class Result:
         cells = []
         for name in names:
             values = np.asarray(self.series[name])
-            if values.dtype.kind in "US":
+            if values.dtype.kind in "USO":
                 cells.append([_csv_text(str(v)) for v in values])
             else:
                 cells.append(np.char.mod("%.9g", values.astype(float)).tolist())
@@ -75,7 +75,7 @@ class Result:
         for name, values in self.series.items():
             column = describe(name)
             array = np.asarray(values)
-            kind = pa.string() if array.dtype.kind in "US" else pa.from_numpy_dtype(array.dtype)
+            kind = pa.string() if array.dtype.kind in "USO" else pa.from_numpy_dtype(array.dtype)
             fields.append(pa.field(name, kind, metadata={
                 "unit": column.unit, "frame": column.frame, "meaning": column.meaning}))
         schema = pa.schema(fields, metadata={"scenario": self.scenario.model_dump_json(),

@@ -2,8 +2,8 @@
 
 ``simulate(scenario)`` is the one entry point of the CLI, the REST API and the live lab. It
 raises :class:`~hexlab.kinematics.UnreachableFootError` (a ``ValueError`` naming leg and time)
-for a request the legs cannot follow; friction- or torque-infeasible steps are not errors — the
-summary says ``feasible: false`` and lists them in ``warnings``.
+for a request the legs cannot follow; friction- or torque-infeasible and tipping steps are not
+errors — the summary says ``feasible: false`` and lists them in ``warnings``.
 """
 
 from __future__ import annotations
@@ -20,11 +20,22 @@ from hexlab.scenario import Scenario
 from hexlab.stability import margins_over_time
 
 
-def simulate(scenario: Scenario, kinematics_only: bool = False, motion: MotionPlan | None = None) -> Result:
-    """Run ``scenario``; with ``kinematics_only`` skip the inverse dynamics and the QP.
+def simulate(scenario: Scenario, *, kinematics_only: bool = False, motion: MotionPlan | None = None) -> Result:
+    """Run ``scenario``: plan the motion, then (unless ``kinematics_only``) solve the inverse
+    dynamics, the force distribution, energy and stability.
 
-    ``motion`` is the scenario's plan when the caller already has it (the lab plans first to
-    show the new motion at once); it must be ``plan(scenario)``.
+    Args:
+        scenario: the run's input.
+        kinematics_only: skip the inverse dynamics, the QP and the energy.
+        motion: the scenario's plan when the caller already has it (the lab plans first to show
+            the new motion at once); it must be ``plan(scenario)``.
+
+    Returns:
+        The :class:`~hexlab.results.Result` (series in G0, SI units; summary; extras).
+
+    Raises:
+        hexlab.kinematics.UnreachableFootError: a foothold out of reach (names leg and time).
+        ValueError: ``motion`` was planned for another scenario.
     """
     if motion is None:
         motion = plan(scenario)
@@ -59,7 +70,7 @@ def simulate(scenario: Scenario, kinematics_only: bool = False, motion: MotionPl
 
 
 def kinematic_series(motion: MotionPlan) -> dict[str, np.ndarray]:
-    """The kinematic columns of ARCHITECTURE.md from a plan."""
+    """The kinematic columns of a plan (docs/columns.md: ``t`` to ``com_z``)."""
     n = len(motion.t)
     quat = matrix_to_quaternion(motion.base_rotation)
     columns: dict[str, np.ndarray] = {"t": motion.t}

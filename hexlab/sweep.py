@@ -42,7 +42,7 @@ def sweep_scenarios(base: Scenario, grid: dict[str, list[Any]]) -> list[tuple[di
     return [(point, base.with_overrides(point) if point else base) for point in grid_points(grid)]
 
 
-def run_sweep(points: list[tuple[dict[str, Any], Scenario]], kinematics_only: bool = False,
+def run_sweep(points: list[tuple[dict[str, Any], Scenario]], *, kinematics_only: bool = False,
               workers: int = 1) -> list[SweepRow]:
     """Run the points of :func:`sweep_scenarios`, in ``workers`` processes (forkserver) when more
     than one; unreachable points are kept as rows with their error. Rows come in grid order."""

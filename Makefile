@@ -1,6 +1,6 @@
 # hexlab — the two commands of the README, each bootstraps .venv from uv.lock.
 #   make lab    run the live lab (viser on :8080) and the REST API (:8000) on the book's robot
-#               (runtime dependencies only); make lab HOST=0.0.0.0 PORT=8001 LAB_PORT=8081
+#               (runtime dependencies and MuJoCo only); make lab HOST=0.0.0.0 PORT=8001 LAB_PORT=8081
 #   make test   install what the tests need (Python deps, Debian's chromium) and run every test
 #   make bench  benchmarks: per-stage medians per time step
 
@@ -16,9 +16,9 @@ LAB_PORT ?= 8080
 uv:
 	@$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet --disable-pip-version-check uv
 
-# runtime only (make lab); the dev extra adds the test tools (make test, make bench)
+# runtime and the virtual prototype's MuJoCo (make lab); the dev extra adds the test tools (make test, make bench)
 $(VENV)/.synced-runtime: pyproject.toml uv.lock | uv
-	$(UV) sync --frozen
+	$(UV) sync --frozen --extra vp
 	rm -f $(VENV)/.synced-dev
 	touch $@
 

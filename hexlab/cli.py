@@ -1,4 +1,5 @@
-"""The ``hexlab`` command line: robot summary, URDF and mesh export, presets, simulation, serving.
+"""The ``hexlab`` command line: robot summary, URDF, MJCF and mesh export, presets, simulation, the
+virtual prototype, serving.
 
 Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
 and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback. A closed
@@ -76,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     _robot_options(robot)
     robot.set_defaults(run=_cmd_robot)
 
-    export = command(sub, "export", "write the robot as URDF or regenerate its meshes",
+    export = command(sub, "export", "write the robot as URDF or MJCF, or regenerate its meshes",
                      "hexlab export urdf -o out/robot.urdf")
     export_sub = export.add_subparsers(dest="what", required=True, metavar="WHAT")
     urdf = command(export_sub, "urdf", "write the URDF and its meshes",
@@ -88,6 +89,14 @@ def _parser() -> argparse.ArgumentParser:
     urdf.add_argument("--mesh-uri", default=None, metavar="URI",
                       help="refer to the meshes as URI/FILE instead, e.g. package://hexlab/meshes or file:///abs/dir")
     urdf.set_defaults(run=_cmd_export_urdf)
+    mjcf = command(export_sub, "mjcf", "write the MJCF (MuJoCo) model on a level floor and its meshes",
+                   "hexlab export mjcf -o out/robot.xml && python -m mujoco.viewer --mjcf out/robot.xml",
+                   "The meshes go into <stem>_meshes/ beside the file; the model loads in MuJoCo as it is, with "
+                   "a keyframe 'stance' of the book's posture, and is the robot the virtual prototype (hexlab vp) "
+                   "drives.")
+    _robot_options(mjcf)
+    mjcf.add_argument("-o", "--output", required=True, type=Path, help="MJCF file to write (.xml)")
+    mjcf.set_defaults(run=_cmd_export_mjcf)
     meshes = command(export_sub, "meshes", "regenerate the link meshes (STL) from the robot's parameters",
                      "hexlab export meshes -o /tmp/meshes")
     _robot_options(meshes)
@@ -139,6 +148,15 @@ def _cmd_export_urdf(args: argparse.Namespace) -> int:
     if not args.output.parent.exists():
         raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
     print(write_urdf(_robot(args), args.output, args.mesh_uri))
+    return 0
+
+
+def _cmd_export_mjcf(args: argparse.Namespace) -> int:
+    from hexlab.mjcf import write_mjcf
+
+    if not args.output.parent.exists():
+        raise CliError(f"--output {args.output}: folder {args.output.parent} does not exist")
+    print(write_mjcf(_robot(args), args.output))
     return 0
 
 

@@ -116,7 +116,43 @@ SUMMARY: tuple[Column, ...] = (
 """Every summary key of a run (kinematics-only runs have the first ones and the margins)."""
 
 
-def describe(name: str, table: tuple[Column, ...] = SERIES) -> Column:
+VP_SERIES: tuple[Column, ...] = (
+    Column("vp_base_x", "m", "G0", "x of the body origin P0 in MuJoCo"),
+    Column("vp_base_y", "m", "G0", "y of the body origin P0 in MuJoCo"),
+    Column("vp_base_z", "m", "G0", "z of the body origin P0 in MuJoCo"),
+    Column("vp_base_qw", "1", "L0 in G0", "orientation quaternion of the body in MuJoCo, scalar part"),
+    Column("vp_base_qx", "1", "L0 in G0", "orientation quaternion of the body in MuJoCo, x part"),
+    Column("vp_base_qy", "1", "L0 in G0", "orientation quaternion of the body in MuJoCo, y part"),
+    Column("vp_base_qz", "1", "L0 in G0", "orientation quaternion of the body in MuJoCo, z part"),
+    Column("vp_q{i}_{joint}", "rad", "joint", "joint angle in MuJoCo"),
+    Column("vp_f{i}_x", "N", "G0", "ground force on foot i in MuJoCo, x (its contact forces on the foot sphere)"),
+    Column("vp_f{i}_y", "N", "G0", "ground force on foot i in MuJoCo, y"),
+    Column("vp_f{i}_z", "N", "G0", "ground force on foot i in MuJoCo, z"),
+    Column("vp_contact{i}", "0/1", "—", "1 while MuJoCo's ground pushes foot i with more than 0.5 N"),
+    Column("vp_tilt_deg", "deg", "G0", "angle between MuJoCo's and the planned body z axes"),
+)
+"""The columns the virtual prototype (``hexlab vp``, :mod:`hexlab.vp`) adds beside a run's, one row per row."""
+
+VP_REPORT: tuple[Column, ...] = (
+    Column("mass_kg", "kg", "—", "mass of the robot in hexlab"),
+    Column("vp_mass_kg", "kg", "—", "mass of the robot in MuJoCo"),
+    Column("sum_fz_mean_rel", "1", "G0", "mean of MuJoCo's ΣF_z over m·g, minus 1"),
+    Column("sum_fz_p05_rel", "1", "G0", "5th percentile of MuJoCo's ΣF_z over m·g, minus 1"),
+    Column("sum_fz_p95_rel", "1", "G0", "95th percentile of MuJoCo's ΣF_z over m·g, minus 1"),
+    Column("stance_dfz_mean_N", "N", "G0", "per leg 1–6: mean |F_z(MuJoCo) − F_z(hexlab)| in settled stance (null: none)"),
+    Column("stance_fz_corr", "1", "—", "per leg 1–6: correlation of the two F_z series (null: one is constant)"),
+    Column("contact_agreement", "1", "—", "per leg 1–6: fraction of rows whose MuJoCo contact state is the planned one"),
+    Column("tracking_max_deg", "deg", "joint", "largest joint-angle error of MuJoCo's servos"),
+    Column("drift_m", "m", "G0", "MuJoCo's minus the planned base position at the end (x, y, z)"),
+    Column("drift_yaw_deg", "deg", "G0", "MuJoCo's minus the planned yaw at the end"),
+    Column("tilt_max_deg", "deg", "G0", "largest angle between MuJoCo's and the planned body z axes"),
+    Column("tipped", "bool", "—", "MuJoCo's robot rolled off a planned stance foot or leaned 5° from the plan"),
+    Column("tipped_at_s", "s", "—", "when it first tipped (null: upright)"),
+)
+"""The report of the virtual prototype (``hexlab vp --report``, ``POST /vp``; a job item's ``summary["vp"]``)."""
+
+
+def describe(name: str, table: tuple[Column, ...] = SERIES + VP_SERIES) -> Column:
     """The entry of a concrete column or key name, e.g. ``describe("f3_z")``.
 
     Raises:
@@ -140,7 +176,10 @@ def markdown() -> str:
              "are absent from kinematics-only runs.", "",
              "This page is generated from `hexlab/columns.py` (`hexlab columns > docs/columns.md`);",
              "a test fails when it is stale.", ""]
-    for title, table in (("Series columns (one row per time step)", SERIES), ("Summary keys", SUMMARY)):
+    for title, table in (("Series columns (one row per time step)", SERIES), ("Summary keys", SUMMARY),
+                         ("Virtual prototype: series columns beside the run's (`hexlab vp --out`)", VP_SERIES),
+                         ("Virtual prototype: report keys (`hexlab vp --report`; a job item's `summary.vp`)",
+                          VP_REPORT)):
         lines += [f"## {title}", "", "| name | unit | frame | meaning |", "|---|---|---|---|"]
         lines += [f"| `{c.name}` | {c.unit} | {c.frame} | {c.meaning} |" for c in table]
         lines.append("")

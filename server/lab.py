@@ -44,6 +44,7 @@ from server.lab_run import (
     warnings_markdown,
 )
 from server.lab_scene import LabScene, legend_html
+from server.lab_vp import VpPanel
 from server.lab_schema import CONTROL_BY_PATH, CONTROLS, Control, control_values, dropdown_choices, field_spec, snapped
 
 log = logging.getLogger("hexlab.lab")
@@ -146,6 +147,9 @@ class LabSession:
                 gui.add_button("Download run (CSV)", icon=viser.Icon.DOWNLOAD).on_click(
                     lambda _: self.download_csv())
                 gui.add_button("Scenario JSON", icon=viser.Icon.CODE).on_click(lambda _: self.show_json())
+        with tabs.add_tab("Prototype", viser.Icon.CUBE):
+            self.vp = VpPanel(self.client, self.lock, lambda: self.controller.current, self._refresh_plots,
+                              name=f"lab-{self.client.client_id}-vp")
         self._update_visibility()
 
         panel = gui.add_panel()
@@ -325,6 +329,7 @@ class LabSession:
             if self._aim_camera:
                 self._aim(view)
             self.scene.set_run(view)
+            self.vp.on_view(view)
             self.time = min(self.time, view.duration)
             self.time_slider.max = round(view.duration, 2)
             self.time_slider.step = view.scenario.time_step
@@ -407,8 +412,14 @@ class LabSession:
         self._notes[kind] = self.client.add_notification(title, body, color=color, auto_close_seconds=seconds)
 
     # -- plots -----------------------------------------------------------------------------------
+    def _refresh_plots(self) -> None:
+        """Redraw the plots of the complete run on screen (the tab's lock is held)."""
+        view = self.controller.current
+        if view is not None and view.complete:
+            self._update_plots(view)
+
     def _update_plots(self, view: RunView) -> None:
-        specs = plot_specs(view, self.leg)
+        specs = self.vp.extend_plots(view, plot_specs(view, self.leg))
         self._specs = specs
         gui = self.client.gui
         order = {"forces": 1, "torques": 3, "power": 4, "stability": 5}
@@ -468,6 +479,7 @@ class LabSession:
     def _pose(self, aux: bool = False, cursors: bool = True) -> None:
         """Pose the scene at ``self.time``; with ``aux`` also the slider, joint table and cursors."""
         self.frame = self.scene.show_time(self.time)
+        self.vp.show(self.frame)
         if aux:
             self._last_aux = time.perf_counter()
             view = self.controller.current
@@ -481,12 +493,15 @@ class LabSession:
     def close(self) -> None:
         self.closed = True
         self.controller.close()
+        self.vp.close()
 
 
 def _uplot_series(spec: PlotSpec) -> tuple[dict[str, Any], ...]:
     series: list[dict[str, Any]] = [{"label": "t (s)"}]
-    for label, color, scale in zip(spec.labels, spec.colors, spec.scales):
-        series.append({"label": label, "stroke": color, "width": 1.5, "scale": scale, "points": {"show": False}})
+    dashed = spec.dashed or (False,) * len(spec.labels)
+    for label, color, scale, dash in zip(spec.labels, spec.colors, spec.scales, dashed):
+        series.append({"label": label, "stroke": color, "width": 1.5, "scale": scale, "points": {"show": False},
+                       **({"dash": [6, 4]} if dash else {})})
     series.append({"label": "now", "stroke": "rgba(30,30,30,0.6)", "width": 1.2, "scale": "y", "auto": False,
                    "points": {"show": False}})
     return tuple(series)

@@ -601,6 +601,8 @@ class PlotSpec:
     lo: float
     hi: float
     y_label: str = ""
+    dashed: tuple[bool, ...] = ()
+    """Which series are drawn dashed (none when empty)."""
 
     def data(self, t_now: float | None) -> tuple[FloatArray, ...]:
         """uPlot data with a vertical cursor line at ``t_now`` (two extra samples; NaN elsewhere)."""

@@ -29,7 +29,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 from numpy.typing import NDArray
 
-from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, mirrored_inertia
+from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, joint_name, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
 
@@ -194,10 +194,6 @@ def write_mjcf(robot: Robot, path: str | os.PathLike[str], settings: VpSettings 
     path.write_text(mjcf_string(robot, settings, os.path.relpath(mesh_dir, path.parent), floor=True) + "\n")
     return path
 
-
-def joint_name(leg: int, joint: int) -> str:
-    """Name of joint ``joint`` (0 coxa, 1 femur, 2 tibia) of leg ``leg`` (1..6), as in the URDF."""
-    return f"leg{leg}_{JOINT_NAMES[joint]}"
 
 
 ACTUATOR_COUNT = 36

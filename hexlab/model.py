@@ -24,14 +24,10 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from hexlab.meshes import mesh_files
-from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, mirrored_inertia
+from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, joint_name, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
 
-
-def joint_name(leg: int, joint: int) -> str:
-    """URDF name of joint ``joint`` (0 coxa, 1 femur, 2 tibia) of leg ``leg`` (1..6)."""
-    return f"leg{leg}_{JOINT_NAMES[joint]}"
 
 
 FOOT_SPHERE_RADIUS = 0.005

@@ -42,6 +42,12 @@ LEG_NAMES: tuple[str, ...] = (
 )
 JOINT_NAMES: tuple[str, ...] = ("coxa", "femur", "tibia")
 SIDE_SIGN: NDArray[np.float64] = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+
+
+def joint_name(leg: int, joint: int) -> str:
+    """Name of joint ``joint`` (0 coxa, 1 femur, 2 tibia) of leg ``leg`` (1..6) in the URDF and
+    the MJCF: ``leg{leg}_coxa`` …"""
+    return f"leg{leg}_{JOINT_NAMES[joint]}"
 """σ_i for legs 1..6: −1 on the left (x < 0), +1 on the right."""
 
 MM = 1e-3

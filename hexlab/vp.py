@@ -29,10 +29,10 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicHermiteSpline
 
 from hexlab.frames import matrix_to_bryant, matrix_to_quaternion, quaternion_to_matrix
-from hexlab.mjcf import ACTUATOR_COUNT, VpSettings, joint_name
+from hexlab.mjcf import ACTUATOR_COUNT, VpSettings
 from hexlab.planner import MotionPlan
 from hexlab.results import Result, joint_columns, json_safe, leg_columns
-from hexlab.robot import GRAVITY
+from hexlab.robot import GRAVITY, joint_name
 from hexlab.scenario import Scenario
 from hexlab.vp_world import fill_hfields, world_mjcf
 

@@ -14,8 +14,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from hexlab import presets
-from hexlab.mjcf import VpSettings, joint_name, mjcf_string
-from hexlab.model import FOOT_SPHERE_RADIUS, build_model, joint_name as urdf_joint_name
+from hexlab.mjcf import VpSettings, mjcf_string
+from hexlab.model import FOOT_SPHERE_RADIUS, build_model
+from hexlab.robot import joint_name
 from hexlab.planner import plan
 from hexlab.robot import book_robot
 from hexlab.scenario import Scenario
@@ -38,8 +39,6 @@ def test_mjcf_mass_com_feet_and_mass_matrix_equal_the_urdf(name: str) -> None:
     assert abs(float(np.sum(model.body_mass)) - rm.mass) < 1e-9
     assert abs(float(np.sum(model.body_mass)) - robot.mass) < 1e-9
     qadr = [model.jnt_qposadr[model.joint(joint_name(i, j)).id] for i in range(1, 7) for j in range(3)]
-    assert [joint_name(i, j) for i in range(1, 7) for j in range(3)] == \
-        [urdf_joint_name(i, j) for i in range(1, 7) for j in range(3)]
     rng = np.random.default_rng(7)
     for _ in range(5):
         q = rng.uniform(-1.2, 1.2, (6, 3))

@@ -15,14 +15,15 @@ from hexlab.results import FORMATS, json_safe
 
 def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
     """The scalar summary keys; nested dicts of scalars flattened to ``key_sub`` (``sum_fz_N_min``;
-    a sub-key that already starts with ``key_`` keeps its name: ``vp`` → ``vp_mass_kg``);
+    every key of a virtual-prototype report ``vp`` becomes ``vp_KEY``, so its own ``vp_mass_kg`` reads
+    ``vp_vp_mass_kg`` beside hexlab's ``vp_mass_kg``);
     lists of strings (``warnings``) joined by ``"; "``; other lists left out."""
     out: dict[str, Any] = {}
     for key, value in summary.items():
         if isinstance(value, dict):
             for sub, v in value.items():
                 if v is None or isinstance(v, (bool, int, float, str)):
-                    out[sub if sub.startswith(f"{key}_") else f"{key}_{sub}"] = v
+                    out[f"{key}_{sub}"] = v
         elif isinstance(value, list):
             if all(isinstance(v, str) for v in value):
                 out[key] = "; ".join(value)

@@ -91,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     urdf.set_defaults(run=_cmd_export_urdf)
     mjcf = command(export_sub, "mjcf", "write the MJCF (MuJoCo) model on a level floor and its meshes",
                    "hexlab export mjcf -o out/robot.xml && python -m mujoco.viewer --mjcf out/robot.xml",
-                   "The meshes go into <stem>_meshes/ beside the file; the model loads in MuJoCo as it is, with "
+                   "The meshes go into meshes/ beside the file; the model loads in MuJoCo as it is, with "
                    "a keyframe 'stance' of the book's posture, and is the robot the virtual prototype (hexlab vp) "
                    "drives.")
     _robot_options(mjcf)

@@ -183,15 +183,14 @@ def mjcf_string(robot: Robot, settings: VpSettings = VpSettings(), mesh_dir: str
 def write_mjcf(robot: Robot, path: str | os.PathLike[str], settings: VpSettings = VpSettings()) -> Path:
     """Write the MJCF of ``robot`` on a level floor to ``path`` and its meshes beside it.
 
-    The STL files go to the folder ``<stem>_meshes`` next to the file, referenced relatively, so
-    the pair can be moved together. Returns the resolved path of the MJCF.
+    The STL files go to ``meshes/`` next to the file (as for the URDF), referenced relatively, so
+    the folder can be moved whole. Returns the resolved path of the MJCF.
     """
     from hexlab.meshes import write_meshes
 
     path = Path(path).resolve()
-    mesh_dir = path.parent / f"{path.stem}_meshes"
-    write_meshes(robot, mesh_dir)
-    path.write_text(mjcf_string(robot, settings, os.path.relpath(mesh_dir, path.parent), floor=True) + "\n")
+    write_meshes(robot, path.parent / "meshes")
+    path.write_text(mjcf_string(robot, settings, "meshes", floor=True) + "\n")
     return path
 
 

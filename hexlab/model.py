@@ -49,6 +49,9 @@ def urdf_string(robot: Robot, mesh_prefix: str | None = "meshes") -> str:
     files = mesh_files(robot)
     limits = robot.joint_limits()
     root = ET.Element("robot", name=f"hexlab_{robot.name}")
+    if mesh_prefix is not None and "://" not in mesh_prefix:  # MuJoCo's URDF import: find the meshes, keep links
+        ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", strippath="false", fusestatic="false",
+                      discardvisual="false", inertiafromgeom="false")
     base = _link(root, "base")
     _inertial(base, robot.trunk.mass, robot.trunk.com, inertia_tensor(robot.trunk.inertia))
     _visual(base, mesh_prefix, files["trunk"], robot.trunk.size, robot.trunk.center)

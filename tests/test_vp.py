@@ -110,7 +110,7 @@ def test_export_mjcf_writes_a_model_with_meshes_that_loads(tmp_path: Path) -> No
     done = subprocess.run([sys.executable, "-m", "hexlab.cli", "export", "mjcf", "--no-payload", "-o", str(out)],
                           cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert len(list((tmp_path / "robot_meshes").glob("*.stl"))) == 9  # no payload mesh
+    assert len(list((tmp_path / "meshes").glob("*.stl"))) == 9  # no payload mesh
     model = mujoco.MjModel.from_xml_path(str(out))
     assert model.nmesh == 9 and model.nkey == 1
     assert abs(float(np.sum(model.body_mass)) - book_robot(payload=False).mass) < 1e-9

@@ -47,6 +47,7 @@ def test_the_wheel_carries_the_meshes_and_exports_a_urdf_that_travels(installed:
     (away / "out").mkdir(parents=True)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     _run(installed / "hexlab", "export", "urdf", "-o", away / "out" / "robot.urdf", cwd=away, env=env)
+    _run(installed / "hexlab", "export", "mjcf", "-o", away / "out" / "robot.xml", cwd=away, env=env)
     text = (away / "out" / "robot.urdf").read_text()
     assert 'filename="meshes/trunk.stl"' in text and ".." not in text
     moved = tmp_path / "moved"
@@ -60,6 +61,10 @@ def test_the_wheel_carries_the_meshes_and_exports_a_urdf_that_travels(installed:
     assert sum(i.mass for i in model.inertias) == pytest.approx(6.7, abs=1e-6)
     geometry = pin.buildGeomFromUrdf(model, str(moved / "robot.urdf"), pin.GeometryType.VISUAL, package_dirs=[str(moved)])
     assert geometry.ngeoms == 26
+    mujoco = pytest.importorskip("mujoco")
+    for name in ("robot.urdf", "robot.xml"):  # MuJoCo finds the same meshes from both files
+        model = mujoco.MjModel.from_xml_path(str(moved / name))
+        assert model.nmesh == 10 and float(model.body_mass.sum()) == pytest.approx(6.7, abs=1e-9), name
     # the package's own copy of the book's meshes, inside the installed wheel
     site = _run(installed / "python", "-c", "import hexlab.meshes as m; print(m.MESH_DIR)", cwd=away, env=env).stdout
     assert "site-packages" in site and Path(site.strip(), "trunk.stl").is_file()

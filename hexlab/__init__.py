@@ -11,6 +11,16 @@ the web layer (``server/``, FastAPI, uvicorn, viser). The public surface::
 """
 
 from hexlab import presets
+from hexlab.errors import (
+    HexlabError,
+    InfeasibleRunError,
+    InputError,
+    JobQueueFullError,
+    MissingExtraError,
+    ScenarioError,
+    StoreUnavailableError,
+    UnreachableFootError,
+)
 from hexlab.results import Result
 from hexlab.robot import Robot, book_robot
 from hexlab.runs import scenario_of, simulate, sweep
@@ -19,5 +29,6 @@ from hexlab.sweep import SweepTable
 
 __version__ = "0.1.0"
 
-__all__ = ["Result", "Robot", "Scenario", "SweepTable", "book_robot", "presets", "scenario_of", "simulate",
-           "sweep", "__version__"]
+__all__ = ["HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError", "Result",
+           "Robot", "Scenario", "ScenarioError", "StoreUnavailableError", "SweepTable", "UnreachableFootError",
+           "book_robot", "presets", "scenario_of", "simulate", "sweep", "__version__"]

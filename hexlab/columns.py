@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from hexlab.errors import InputError
 from hexlab.robot import JOINT_NAMES
 
 
@@ -156,12 +157,12 @@ def describe(name: str, table: tuple[Column, ...] = SERIES + VP_SERIES) -> Colum
     """The entry of a concrete column or key name, e.g. ``describe("f3_z")``.
 
     Raises:
-        KeyError: for a name the table does not define.
+        hexlab.errors.InputError: for a name the table does not define.
     """
     for column in table:
         if column.pattern().match(name):
             return column
-    raise KeyError(f"{name!r} is not a documented column")
+    raise InputError(f"{name!r} is not a documented column", argument="name", value=name)
 
 
 def markdown() -> str:

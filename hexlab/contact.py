@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
 from hexlab.frames import skew
 from hexlab.profiles import step
 
@@ -86,7 +87,7 @@ class ContactParams:
 
 def _require(name: str, value: float, limit: str, ok: bool) -> None:
     if not ok:
-        raise ValueError(f"ContactParams.{name} = {value!r} must be {limit}")
+        raise InputError(f"ContactParams.{name} = {value!r} must be {limit}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -293,7 +294,7 @@ def terrain_basis(normal_g: ArrayLike, tangent_g: ArrayLike | None = None) -> Fl
         t = np.asarray(tangent_g, dtype=float)
         e1 = _tangential(t, n)
         if np.any(np.linalg.norm(e1, axis=-1) <= _DEGENERATE * np.linalg.norm(t, axis=-1)):
-            raise ValueError("terrain_basis: tangent_g is zero or parallel to the normal")
+            raise InputError("terrain_basis: tangent_g is zero or parallel to the normal")
     e1 = e1 / np.linalg.norm(e1, axis=-1, keepdims=True)
     e1, n = np.broadcast_arrays(e1, n)
     return np.stack([e1, np.cross(n, e1), n], axis=-1)
@@ -386,7 +387,7 @@ def impact_direction(
             - np.sin(chi) * np.sin(eps) * basis[..., 1]
             + np.cos(chi) * basis[..., 2]
         )
-    raise ValueError(f"impact_direction: mode must be 'geometric' or 'book', got {mode!r}")
+    raise InputError(f"impact_direction: mode must be 'geometric' or 'book', got {mode!r}")
 
 
 def touchdown_impact(
@@ -422,7 +423,7 @@ FRICTION_MODELS = ("pyramid4", "pyramid8", "cone")
 def friction_sides(model: str) -> int | None:
     """Number of faces of a pyramid model (4 or 8), ``None`` for the exact Coulomb cone."""
     if model not in FRICTION_MODELS:
-        raise ValueError(f"friction model {model!r} is not one of {', '.join(FRICTION_MODELS)}")
+        raise InputError(f"friction model {model!r} is not one of {', '.join(FRICTION_MODELS)}")
     return None if model == "cone" else int(model.removeprefix("pyramid"))
 
 
@@ -436,7 +437,7 @@ def friction_face_directions(sides: int) -> tuple[FloatArray, float]:
     on the cone's circle, so the pyramid is inscribed in the cone of half-angle atan μ.
     """
     if sides < 4 or sides % 2:
-        raise ValueError(f"friction pyramid: sides must be an even number >= 4, got {sides}")
+        raise InputError(f"friction pyramid: sides must be an even number >= 4, got {sides}")
     angles = np.pi * np.arange(sides // 2) / (sides // 2)
     half = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     directions = np.stack([-half, half], axis=1).reshape(sides, 2)
@@ -457,7 +458,7 @@ def friction_pyramid(
     """
     mu = np.asarray(mu, dtype=float)
     if np.any(mu < 0.0):
-        raise ValueError(f"friction_pyramid: mu must be >= 0, got {mu}")
+        raise InputError(f"friction_pyramid: mu must be >= 0, got {mu}")
     directions, kappa = friction_face_directions(sides)
     local = np.concatenate([-directions, np.broadcast_to(0.0, (sides, 1))], axis=-1)
     local = local + (mu * kappa)[..., None, None] * np.array([0.0, 0.0, 1.0])
@@ -512,7 +513,7 @@ def _unit(v: ArrayLike, name: str) -> FloatArray:
     v = np.asarray(v, dtype=float)
     size = np.linalg.norm(v, axis=-1, keepdims=True)
     if np.any(size == 0.0):
-        raise ValueError(f"{name} must be a non-zero vector")
+        raise InputError(f"{name} must be a non-zero vector")
     return v / size
 
 

@@ -32,6 +32,8 @@ from typing import Literal, get_args
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
+
 FloatArray = NDArray[np.float64]
 
 G: float = 9.81
@@ -62,9 +64,9 @@ def joint_power(tau: ArrayLike, qd: ArrayLike) -> FloatArray:
     t = np.asarray(tau, dtype=float)
     w = np.asarray(qd, dtype=float)
     if t.ndim != 2:
-        raise ValueError(f"tau: expected shape (n, 18), got {t.shape}")
+        raise InputError(f"tau: expected shape (n, 18), got {t.shape}")
     if w.shape != t.shape:
-        raise ValueError(f"qd: shape {w.shape} does not match tau's {t.shape}")
+        raise InputError(f"qd: shape {w.shape} does not match tau's {t.shape}")
     return t * w
 
 
@@ -77,7 +79,7 @@ def apply_rule(power: ArrayLike, rule: RegenerationRule = "absolute") -> FloatAr
         return np.maximum(p, 0.0)
     if rule == "signed":
         return p
-    raise ValueError(f"rule: expected one of {_RULES}, got {rule!r}")
+    raise InputError(f"rule: expected one of {_RULES}, got {rule!r}")
 
 
 def total_power(tau: ArrayLike, qd: ArrayLike, rule: RegenerationRule = "absolute") -> FloatArray:
@@ -98,11 +100,11 @@ def _time_and_power(t: ArrayLike, power: ArrayLike) -> tuple[FloatArray, FloatAr
     tt = np.asarray(t, dtype=float)
     p = np.asarray(power, dtype=float)
     if tt.ndim != 1 or tt.size < 2:
-        raise ValueError(f"t: expected a 1-D array of at least 2 samples, got shape {tt.shape}")
+        raise InputError(f"t: expected a 1-D array of at least 2 samples, got shape {tt.shape}")
     if not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0.0):
-        raise ValueError("t: sample times must be finite and strictly increasing")
+        raise InputError("t: sample times must be finite and strictly increasing")
     if p.shape != tt.shape:
-        raise ValueError(f"power: expected shape {tt.shape} (one value per sample), got {p.shape}")
+        raise InputError(f"power: expected shape {tt.shape} (one value per sample), got {p.shape}")
     return tt, p
 
 
@@ -162,7 +164,7 @@ def energy_per_cycle(t: ArrayLike, power: ArrayLike, cycle_ends: ArrayLike) -> F
     tt, p = _time_and_power(t, power)
     ends = np.asarray(cycle_ends, dtype=float).reshape(-1)
     if not np.all(np.isfinite(ends)) or np.any(np.diff(ends) < 0.0):
-        raise ValueError("cycle_ends: end times must be finite and non-decreasing")
+        raise InputError("cycle_ends: end times must be finite and non-decreasing")
     if ends.size == 0:
         return np.empty(0)
     # Index of the cycle of each sample: the first end time >= t_k, with a tolerance of 1e-6 of the
@@ -202,7 +204,7 @@ def _check_positive(**values: float) -> None:
     for name, value in values.items():
         x = float(value)
         if not (np.isfinite(x) and x > 0.0):
-            raise ValueError(f"{name}: must be positive and finite, got {value!r}")
+            raise InputError(f"{name}: must be positive and finite, got {value!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,7 +256,7 @@ def summarise_energy(
     """
     p = total_power(tau, qd, rule)
     if p.shape[0] != np.size(t):
-        raise ValueError(f"t: {np.size(t)} samples but tau/qd have {p.shape[0]} rows")
+        raise InputError(f"t: {np.size(t)} samples but tau/qd have {p.shape[0]} rows")
     e = energy(t, p)
     per_cycle = energy_per_cycle(t, p, [] if cycle_ends is None else cycle_ends)
     per_cycle.setflags(write=False)

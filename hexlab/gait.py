@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
+
 FloatArray = NDArray[np.float64]
 
 
@@ -70,12 +72,12 @@ class Gait:
         """The book's wave gait, or user-given lift-off phases (legs 1..6, in [0, 1)); with
         ``first_swing`` (a leg 1..6) the phases are shifted so that leg lifts at phase 0."""
         if not 0.5 <= duty_factor < 1.0:
-            raise ValueError(f"duty_factor = {duty_factor} is out of range [0.5, 1)")
+            raise InputError(f"duty_factor = {duty_factor} is out of range [0.5, 1)")
         ph = wave_phases(duty_factor) if phases is None else np.mod(np.asarray(phases, dtype=float), 1.0)
         if first_swing is not None:
             ph = np.mod(ph - ph[first_swing - 1], 1.0)
         if ph.shape != (6,):
-            raise ValueError(f"phases must hold 6 values (legs 1..6), got {ph.shape}")
+            raise InputError(f"phases must hold 6 values (legs 1..6), got {ph.shape}")
         return cls(duty_factor=duty_factor, phases=ph, clock=clock)
 
     @property

@@ -22,37 +22,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexlab.frames import rot_y, rot_z
-from hexlab.robot import LEG_NAMES, SIDE_SIGN, Robot
+from hexlab.errors import UnreachableFootError
+from hexlab.robot import SIDE_SIGN, Robot
 
 FloatArray = NDArray[np.float64]
 _EZ = np.array([0.0, 0.0, 1.0])
 _EY = np.array([0.0, 1.0, 0.0])
-
-
-class UnreachableFootError(ValueError):
-    """A foot target the leg cannot reach; names the leg, the time, the target and the limit.
-
-    ``kind`` says which constraint fails: ``"coxa offset"`` (the target lies within the leg-plane
-    offset of the coxa axis), ``"beyond reach"`` (farther from the femur joint, in the leg plane,
-    than l2 + l3) or ``"knee folded"`` (nearer than |l2 − l3|). ``distance`` and ``limit`` (m) are
-    the two numbers that condition compares; ``hint`` says which inputs would bring the foot back.
-    """
-
-    def __init__(self, leg: int, time: float | None, target: FloatArray, kind: str, distance: float,
-                 limit: float, condition: str, hint: str = "") -> None:
-        self.leg, self.time, self.target = leg, time, np.asarray(target)
-        self.kind, self.distance, self.limit, self.condition, self.hint = kind, distance, limit, condition, hint
-        when = f" at t = {time:.3f} s" if time is not None else ""
-        x, y, z = self.target
-        super().__init__(
-            f"leg {leg} ({LEG_NAMES[leg - 1]}) cannot reach its foot target{when} "
-            f"({x:.4f}, {y:.4f}, {z:.4f}) m from the hip (body frame): {condition}" + (f"; {hint}" if hint else "")
-        )
-
-    def with_hint(self, hint: str) -> UnreachableFootError:
-        """The same error with ``hint`` (which inputs would bring the foot back) appended."""
-        return UnreachableFootError(self.leg, self.time, self.target, self.kind, self.distance, self.limit,
-                                    self.condition, hint)
 
 
 @dataclass(frozen=True)

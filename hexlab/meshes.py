@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from hexlab.errors import InputError
 from hexlab.robot import Robot
 
 _SOURCE_MESHES = Path(__file__).resolve().parent.parent / "assets" / "meshes"
@@ -38,7 +39,7 @@ def leg_meshes(robot: Robot, side: str) -> dict[str, trimesh.Trimesh]:
     diameter whose face is perpendicular to the tibia centreline.
     """
     if side not in SIDES:
-        raise ValueError(f"side = {side!r} must be one of {SIDES}")
+        raise InputError(f"side = {side!r} must be one of {SIDES}")
     coxa, femur, tibia = robot.coxa, robot.femur, robot.tibia
     radius = robot.pad_diameter / 2.0
     parts = {

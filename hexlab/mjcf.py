@@ -29,6 +29,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 from numpy.typing import NDArray
 
+from hexlab.errors import InputError
 from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, joint_name, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
@@ -73,12 +74,12 @@ class VpSettings:
         for name, (lo, hi) in limits.items():
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and lo <= value <= hi):
-                raise ValueError(f"{name} = {value!r} is out of range [{lo:g}, {hi:g}]")
+                raise InputError(f"{name} = {value!r} is out of range [{lo:g}, {hi:g}]")
         if self.kv * self.timestep >= 2.0 * self.armature:
-            raise ValueError(f"kv·timestep = {self.kv * self.timestep:g} N·m·s²/rad must stay below 2·armature = "
+            raise InputError(f"kv·timestep = {self.kv * self.timestep:g} N·m·s²/rad must stay below 2·armature = "
                              f"{2 * self.armature:g} kg·m²: the explicit servo damping would be unstable")
         if self.contact_timeconst < 2.0 * self.timestep:
-            raise ValueError(f"contact_timeconst = {self.contact_timeconst:g} s must be at least two time steps "
+            raise InputError(f"contact_timeconst = {self.contact_timeconst:g} s must be at least two time steps "
                              f"({2 * self.timestep:g} s)")
 
     @property

@@ -104,10 +104,6 @@ class MotionPlan:
         return self.gait.clock.ends
 
 
-class PlanningError(ValueError):
-    """A request the planner cannot turn into a motion (names the leg and time where it can)."""
-
-
 def cycle_clock(scenario: Scenario) -> CycleClock:
     """Cycle end times of spec §5.3 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
     stride = scenario.gait.stroke / scenario.gait.duty_factor
@@ -350,7 +346,7 @@ def plan(scenario: Scenario) -> MotionPlan:
     """Plan the whole run of ``scenario``: trunk, footholds, swings, slip, IK, rates, COM.
 
     Raises :class:`~hexlab.kinematics.UnreachableFootError` (naming leg and time) when a planned
-    foot cannot be reached, and :class:`PlanningError` for other impossible requests.
+    foot cannot be reached.
     """
     robot = scenario.robot.build()
     terrain = scenario.terrain.build(start_y=scenario.motion.start_y)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
+
 
 def step(x: ArrayLike, x0: float, h0: float, x1: float, h1: float) -> NDArray[np.float64]:
     """Cubic Heaviside from ``h0`` at ``x0`` to ``h1`` at ``x1``: ``h0 + (h1-h0)·Δ²(3-2Δ)``.
@@ -39,7 +41,7 @@ def step_accel(x: ArrayLike, x0: float, h0: float, x1: float, h1: float) -> NDAr
 
 def _unit(x: ArrayLike, x0: float, x1: float) -> NDArray[np.float64]:
     if x1 == x0:
-        raise ValueError(f"step: the two ends coincide (x0 = x1 = {x0})")
+        raise InputError(f"step: the two ends coincide (x0 = x1 = {x0})")
     return np.clip((np.asarray(x, dtype=float) - x0) / (x1 - x0), 0.0, 1.0)
 
 
@@ -57,7 +59,7 @@ class StepSum:
         self.b = np.asarray(ends, dtype=float).reshape(-1)
         self.c = np.asarray(changes, dtype=float).reshape(-1)
         if not (self.a.shape == self.b.shape == self.c.shape) or np.any(self.b <= self.a):
-            raise ValueError("StepSum: each step needs start < end and one change")
+            raise InputError("StepSum: each step needs start < end and one change")
         self.offset, self.t_ref = float(offset), float(t_ref)
 
     def add(self, start: float, end: float, change: float) -> None:
@@ -65,7 +67,7 @@ class StepSum:
         if change == 0.0:
             return
         if end <= start:
-            raise ValueError(f"StepSum.add: start {start} must be before end {end}")
+            raise InputError(f"StepSum.add: start {start} must be before end {end}")
         self.a, self.b, self.c = np.append(self.a, start), np.append(self.b, end), np.append(self.c, change)
 
     def _delta(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

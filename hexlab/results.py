@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexlab.columns import describe
+from hexlab.errors import InfeasibleRunError, InputError
 from hexlab.robot import JOINT_NAMES
 from hexlab.scenario import Scenario
 
@@ -51,6 +52,24 @@ class Result:
     def steps(self) -> int:
         """Number of rows."""
         return len(self.series["t"])
+
+    def check_feasible(self) -> Result:
+        """This result, if every step is feasible; else raise.
+
+        Raises:
+            hexlab.errors.InfeasibleRunError: with the count of infeasible and tipping steps, the
+                first infeasible time and the run's warnings.
+        """
+        if self.summary.get("feasible", True):
+            return self
+        flags = np.asarray(self.series.get("feasible", np.ones(self.steps)))
+        bad = np.flatnonzero(flags == 0)
+        first = float(self.series["t"][bad[0]]) if len(bad) else None
+        warnings = list(self.summary.get("warnings", []))
+        raise InfeasibleRunError(f"the run is infeasible at {len(bad)} of {self.steps} steps"
+                                 + (f" (first at t = {first:.2f} s)" if first is not None else "")
+                                 + (f": {warnings[0]}" if warnings else ""), steps=len(bad), first_s=first,
+                                 tipping_steps=int(self.summary.get("tipping_steps") or 0), warnings=warnings)
 
     def to_csv(self) -> str:
         """The series as CSV text with a header row (text columns quoted where they need it)."""
@@ -113,7 +132,7 @@ class Result:
         path = Path(path)
         kind = path.suffix.lower().lstrip(".")
         if kind not in FORMATS:
-            raise ValueError(f"output {path}: extension .{kind} is not one of .csv, .parquet, .json")
+            raise InputError(f"output {path}: extension .{kind} is not one of .csv, .parquet, .json")
         if kind == "csv":
             path.write_text(self.to_csv())
         elif kind == "parquet":

@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from hexlab.errors import InputError
+
 Vec3 = tuple[float, float, float]
 Inertia6 = tuple[float, float, float, float, float, float]
 PositiveLength = Annotated[float, Field(gt=0.0, le=2.0)]
@@ -128,7 +130,7 @@ class Robot(_Frozen):
         for i, hip in enumerate(hips):
             if SIDE_SIGN[i] * hip[0] <= 0.0:
                 side = "left (x < 0)" if SIDE_SIGN[i] < 0 else "right (x > 0)"
-                raise ValueError(f"hips[{i}] (leg {i + 1}) x = {hip[0]} m must be on the {side} side")
+                raise InputError(f"hips[{i}] (leg {i + 1}) x = {hip[0]} m must be on the {side} side")
         return hips
 
     # ---- derived quantities (cached: the model is frozen) -------------------------------

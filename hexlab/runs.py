@@ -10,9 +10,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from pydantic import ValidationError
+
 from hexlab import presets
+from hexlab.errors import ScenarioError
 from hexlab.results import Result
-from hexlab.scenario import Scenario
+from hexlab.scenario import Scenario, describe_errors
 from hexlab.simulate import simulate as _simulate
 from hexlab.sweep import SweepTable, run_sweep, sweep_scenarios, sweep_table
 
@@ -21,12 +24,23 @@ def scenario_of(scenario: Scenario | str, overrides: dict[str, Any] | None = Non
     """A scenario, or the preset of that name, with dotted-path ``overrides``.
 
     Raises:
-        KeyError: an unknown preset or field path.
-        pydantic.ValidationError: a value out of its range (the message names field, value, limit).
+        hexlab.errors.ScenarioError: an unknown preset or field path, or a value out of its range;
+            ``field``, ``value`` and ``limit`` name the first problem, ``errors`` lists them all.
     """
     base = presets.load(scenario) if isinstance(scenario, str) else scenario
     pairs = {key.replace("__", "."): value for key, value in (overrides or {}).items()}
-    return base.with_overrides(pairs) if pairs else base
+    try:
+        return base.with_overrides(pairs) if pairs else base
+    except ValidationError as err:
+        raise scenario_error(err) from None
+
+
+def scenario_error(err: ValidationError) -> ScenarioError:
+    """A :class:`~hexlab.errors.ScenarioError` for pydantic's ``err``: one line per problem."""
+    lines = describe_errors(err)
+    first = err.errors()[0]
+    return ScenarioError("; ".join(lines), field=".".join(str(p) for p in first["loc"]) or None,
+                         value=first.get("input"), limit=first["msg"], errors=lines)
 
 
 def simulate(scenario: Scenario | str, /, *, kinematics_only: bool = False, **overrides: Any) -> Result:
@@ -43,8 +57,8 @@ def simulate(scenario: Scenario | str, /, *, kinematics_only: bool = False, **ov
         docs/columns.md), ``summary``, and ``to_pandas()``, ``to_arrow()``, ``to_parquet()``.
 
     Raises:
-        hexlab.kinematics.UnreachableFootError: a foothold out of reach (names leg and time).
-        KeyError, pydantic.ValidationError: as :func:`scenario_of`.
+        hexlab.errors.UnreachableFootError: a foothold out of reach (names leg and time).
+        hexlab.errors.ScenarioError: as :func:`scenario_of`.
     """
     return _simulate(scenario_of(scenario, overrides), kinematics_only=kinematics_only)
 

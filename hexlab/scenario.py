@@ -17,6 +17,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from hexlab.errors import ScenarioError
 from hexlab.robot import Robot, book_robot
 from hexlab.terrain import FlatTerrain, HeightMapTerrain, RoughTerrain, Staircase, Terrain
 
@@ -94,16 +95,16 @@ class TerrainSection(Section):
     @model_validator(mode="after")
     def _consistent(self) -> TerrainSection:
         if self.kind == "heightmap" and self.heightmap is None:
-            raise ValueError("terrain.heightmap is required when terrain.kind = 'heightmap'")
+            raise ScenarioError("terrain.heightmap is required when terrain.kind = 'heightmap'")
         for name in ("landing_heights", "swing_heights"):
             table = getattr(self, name)
             if table is not None:
                 if self.kind != "flat":
-                    raise ValueError(f"terrain.{name} (Method I) needs terrain.kind = 'flat', got {self.kind!r}")
+                    raise ScenarioError(f"terrain.{name} (Method I) needs terrain.kind = 'flat', got {self.kind!r}")
                 if len(table) != 6:
-                    raise ValueError(f"terrain.{name} has {len(table)} rows, expected 6 (one per leg)")
+                    raise ScenarioError(f"terrain.{name} has {len(table)} rows, expected 6 (one per leg)")
                 if any(abs(v) > 0.1 for row in table for v in row):
-                    raise ValueError(f"terrain.{name} values must lie in [-0.1, 0.1] m")
+                    raise ScenarioError(f"terrain.{name} values must lie in [-0.1, 0.1] m")
         return self
 
 
@@ -179,11 +180,11 @@ class StanceSection(Section):
     def _coxa_range(self) -> StanceSection:
         values = self.coxa_deg if isinstance(self.coxa_deg, list) else [] if self.coxa_deg is None else [self.coxa_deg]
         if isinstance(self.coxa_deg, list) and len(values) != 6:
-            raise ValueError(f"stance.coxa_deg has {len(values)} values, expected one or six (legs 1..6)")
+            raise ScenarioError(f"stance.coxa_deg has {len(values)} values, expected one or six (legs 1..6)")
         for i, value in enumerate(values):
             if not -60.0 <= value <= 60.0:
                 where = f"[{i}]" if isinstance(self.coxa_deg, list) else ""
-                raise ValueError(f"stance.coxa_deg{where} = {value}: must lie in [-60, 60] deg")
+                raise ScenarioError(f"stance.coxa_deg{where} = {value}: must lie in [-60, 60] deg")
         return self
 
 
@@ -225,7 +226,7 @@ class DynamicsSection(Section):
         import qpsolvers
 
         if self.solver not in qpsolvers.available_solvers:
-            raise ValueError(f"dynamics.solver = {self.solver!r} is not installed; available: "
+            raise ScenarioError(f"dynamics.solver = {self.solver!r} is not installed; available: "
                              f"{', '.join(sorted(qpsolvers.available_solvers))}")
         return self
 
@@ -251,17 +252,17 @@ class Scenario(BaseModel):
         stride = self.gait.stroke / self.gait.duty_factor
         ramp_distance = self.motion.speed * self.motion.ramp_time / 2.0
         if ramp_distance > stride * self.gait.cycles / 2.0:
-            raise ValueError(
+            raise ScenarioError(
                 f"motion.ramp_time = {self.motion.ramp_time} s is too long: the ramps cover "
                 f"{2 * ramp_distance:.3f} m, more than the {stride * self.gait.cycles:.3f} m of "
                 f"{self.gait.cycles} strides of {stride:.3f} m; at most {stride * self.gait.cycles / self.motion.speed:.2f} s")
         if self.steps > MAX_STEPS:
-            raise ValueError(f"the run has {self.steps} time steps, more than the limit {MAX_STEPS}: "
+            raise ScenarioError(f"the run has {self.steps} time steps, more than the limit {MAX_STEPS}: "
                              f"raise time_step or lower gait.cycles")
         for name in ("landing_heights", "swing_heights"):
             table = getattr(self.terrain, name)
             if table is not None and any(len(row) < self.gait.cycles for row in table):
-                raise ValueError(f"terrain.{name} needs {self.gait.cycles} values per leg (gait.cycles)")
+                raise ScenarioError(f"terrain.{name} needs {self.gait.cycles} values per leg (gait.cycles)")
         return self
 
     @property
@@ -282,17 +283,23 @@ class Scenario(BaseModel):
         return cls.model_validate_json(Path(path).read_text())
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
-        """A copy with fields replaced by dotted path, e.g. ``{"gait.duty_factor": 0.75}``."""
+        """A copy with fields replaced by dotted path, e.g. ``{"gait.duty_factor": 0.75}``.
+
+        Raises:
+            hexlab.errors.ScenarioError: an unknown section or field (also a ``KeyError``).
+            pydantic.ValidationError: a value out of its range (see :func:`describe_errors`).
+        """
         data = self.model_dump()
         for path, value in overrides.items():
             node = data
             keys = path.split(".")
             for key in keys[:-1]:
                 if not isinstance(node.get(key), dict):
-                    raise KeyError(f"{path}: {key!r} is not a section of the scenario")
+                    raise ScenarioError(f"{path}: {key!r} is not a section of the scenario", field=path)
                 node = node[key]
             if keys[-1] not in node:
-                raise KeyError(f"{path}: no field {keys[-1]!r} (fields: {', '.join(sorted(node))})")
+                raise ScenarioError(f"{path}: no field {keys[-1]!r} (fields: {', '.join(sorted(node))})", field=path,
+                                    limit=", ".join(sorted(node)))
             node[keys[-1]] = value
         return Scenario.model_validate(data)
 

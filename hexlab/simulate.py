@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from hexlab.errors import InputError
 from hexlab.frames import matrix_to_quaternion
 from hexlab.pipeline import dynamics_series
 from hexlab.planner import MotionPlan, plan
@@ -40,7 +41,7 @@ def simulate(scenario: Scenario, *, kinematics_only: bool = False, motion: Motio
     if motion is None:
         motion = plan(scenario)
     elif motion.scenario != scenario:
-        raise ValueError("simulate: the motion given was planned for another scenario")
+        raise InputError("simulate: the motion given was planned for another scenario")
     series = kinematic_series(motion)
     summary: dict[str, Any] = {
         "feasible": True,

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -110,14 +112,14 @@ def _feet_array(feet: ArrayLike, min_cols: int = 3) -> FloatArray:
     if f.ndim == 1 and f.size == 0:
         f = f.reshape(0, 3)
     if f.ndim != 2 or f.shape[1] < min_cols:
-        raise ValueError(f"feet: expected shape (k, {min_cols}), got {f.shape}")
+        raise InputError(f"feet: expected shape (k, {min_cols}), got {f.shape}")
     return f
 
 
 def _vec(x: ArrayLike, n: int, name: str) -> FloatArray:
     v = np.asarray(x, dtype=float)
     if v.shape != (n,):
-        raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
+        raise InputError(f"{name}: expected shape ({n},), got {v.shape}")
     return v
 
 
@@ -236,7 +238,7 @@ def polygon_margin(point_xy: ArrayLike, feet: ArrayLike, polygon: ArrayLike | No
     f = _feet_array(feet, min_cols=2)
     pt = np.asarray(point_xy, dtype=float).reshape(-1)
     if pt.shape[0] not in (2, 3):
-        raise ValueError(f"point_xy: expected shape (2,) or (3,), got {np.shape(point_xy)}")
+        raise InputError(f"point_xy: expected shape (2,) or (3,), got {np.shape(point_xy)}")
     v = _hull_or_given(f, polygon)
     if v.size < 3 or not np.all(np.isfinite(pt)):
         return _degenerate(v)
@@ -434,7 +436,7 @@ def zmp_from_wrench(force_sum: ArrayLike, moment_about_origin: ArrayLike, ground
     force = np.asarray(force_sum, dtype=float)
     mom = np.asarray(moment_about_origin, dtype=float)
     if force.shape[-1:] != (3,) or mom.shape != force.shape:
-        raise ValueError(f"force_sum and moment_about_origin: expected matching (..., 3), got {force.shape}, {mom.shape}")
+        raise InputError(f"force_sum and moment_about_origin: expected matching (..., 3), got {force.shape}, {mom.shape}")
     z0 = np.asarray(ground_height, dtype=float)
     fz = force[..., 2]
     pushed = np.isfinite(fz) & (fz > _REL_TOL * np.linalg.norm(force, axis=-1)) & np.isfinite(z0)

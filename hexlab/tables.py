@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from hexlab.errors import InputError
 from hexlab.results import FORMATS, json_safe
 
 
@@ -78,7 +79,7 @@ def write_table(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> P
     elif suffix == ".json":
         path.write_text(table_json(columns, rows) + "\n")
     else:
-        raise ValueError(f"{path}: the extension must be one of {', '.join('.' + f for f in FORMATS)}")
+        raise InputError(f"{path}: the extension must be one of {', '.join('.' + f for f in FORMATS)}")
     return path
 
 

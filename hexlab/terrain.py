@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexlab.errors import InputError
 from hexlab.frames import bryant
 
 if TYPE_CHECKING:
@@ -63,7 +64,7 @@ class Terrain(ABC):
 
     def __post_init__(self) -> None:
         if len(self.eta_g) != 3:
-            raise ValueError(
+            raise InputError(
                 f"{self._name}.eta_g = {self.eta_g!r} must have 3 angles (alpha, beta, theta) rad"
             )
         alpha, beta, theta = (float(a) for a in self.eta_g)
@@ -186,7 +187,7 @@ class Terrain(ABC):
         nx = math.ceil((x1 - x0) / resolution - 1e-9) + 1
         ny = math.ceil((y1 - y0) / resolution - 1e-9) + 1
         if nx * ny > _MAX_MESH_POINTS:
-            raise ValueError(
+            raise InputError(
                 f"{self._name}.mesh.resolution = {resolution} m gives {nx}x{ny} grid points, "
                 f"out of range [1, {_MAX_MESH_POINTS}]; use a coarser resolution"
             )
@@ -265,12 +266,12 @@ class Staircase(Terrain):
         _check_range("staircase.tread", self.tread, 0.0, 5.0, "m", lo_open=True)
         _check_range("staircase.start", self.start, -1e4, 1e4, "m")
         if self.direction not in ("up", "down"):
-            raise ValueError(
+            raise InputError(
                 f"staircase.direction = {self.direction!r} is not one of 'up', 'down'"
             )
         if self.n_steps is not None:
             if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, (int, np.integer)):
-                raise ValueError(
+                raise InputError(
                     f"staircase.n_steps = {self.n_steps!r} must be an integer in [1, 10000] "
                     "or None"
                 )
@@ -364,7 +365,7 @@ class RoughTerrain(Terrain):
         for name, hi in (("seed", 2**63 - 1), ("n_waves", 64)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ValueError(f"rough.{name} = {value!r} must be an integer in [0, {hi}]")
+                raise InputError(f"rough.{name} = {value!r} must be an integer in [0, {hi}]")
         _check_range("rough.seed", self.seed, 0, 2**63 - 1, "")
         _check_range("rough.n_waves", self.n_waves, 1, 64, "")
         object.__setattr__(self, "amplitude", float(self.amplitude))
@@ -436,14 +437,14 @@ class HeightMapTerrain(Terrain):
         y = _check_axis("height_map.y", self.y)
         z = np.array(self.z, dtype=float)
         if z.shape != (y.size, x.size):
-            raise ValueError(
+            raise InputError(
                 f"height_map.z shape = {z.shape} does not match (len(y), len(x)) = "
                 f"({y.size}, {x.size})"
             )
         bad = np.argwhere(~np.isfinite(z))
         if bad.size:
             i, j = bad[0]
-            raise ValueError(
+            raise InputError(
                 f"height_map.z[{i}, {j}] = {z[i, j]} m is out of range (-inf, inf) m (finite)"
             )
         for name, arr in (("x", x), ("y", y), ("z", z)):
@@ -467,7 +468,7 @@ class HeightMapTerrain(Terrain):
                     continue
                 rows.append((reader.line_num, row))
         if len(rows) < 3:
-            raise ValueError(
+            raise InputError(
                 f"height_map.csv {path}: {len(rows)} data rows is out of range [3, inf) "
                 "(a header of x values and at least 2 rows of y, z values)"
             )
@@ -476,7 +477,7 @@ class HeightMapTerrain(Terrain):
         z = []
         for line, row in rows[1:]:
             if len(row) != x.size + 1:
-                raise ValueError(
+                raise InputError(
                     f"height_map.csv {path}: line {line} has {len(row)} cells, expected "
                     f"{x.size + 1} (one y value, then one height per x)"
                 )
@@ -579,7 +580,7 @@ def _check_range(
     ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
     if not ok:
         u = f" {unit}" if unit else ""
-        raise ValueError(
+        raise InputError(
             f"{name} = {value!r}{u} is out of range {_fmt_range(lo, hi, lo_open, hi_open)}{u}"
         )
 
@@ -588,12 +589,12 @@ def _check_axis(name: str, values: ArrayLike) -> FloatArray:
     """A finite, strictly ascending 1-D grid axis with at least 2 nodes (m)."""
     arr = np.array(values, dtype=float)
     if arr.ndim != 1:
-        raise ValueError(f"{name} has shape {arr.shape}; it must be 1-D")
+        raise InputError(f"{name} has shape {arr.shape}; it must be 1-D")
     _check_range(f"len({name})", arr.size, 2, math.inf, "", hi_open=True)
     for i, v in enumerate(arr):
         lo = arr[i - 1] if i else -math.inf
         if not math.isfinite(v) or v <= lo:
-            raise ValueError(
+            raise InputError(
                 f"{name}[{i}] = {v} m is out of range ({lo:g}, inf) m "
                 "(finite and strictly ascending)"
             )
@@ -618,7 +619,7 @@ def _segment_ends(a_xy: ArrayLike, b_xy: ArrayLike) -> tuple[FloatArray, FloatAr
     for name, p in (("a_xy", a_xy), ("b_xy", b_xy)):
         arr = np.asarray(p, dtype=float).ravel()
         if arr.size < 2 or not np.all(np.isfinite(arr[:2])):
-            raise ValueError(f"segment end {name} = {p!r} must hold finite (x, y[, z]) in m")
+            raise InputError(f"segment end {name} = {p!r} must hold finite (x, y[, z]) in m")
         ends.append(arr[:2])
     return ends[0], ends[1]
 
@@ -627,7 +628,7 @@ def _parse_floats(path: str | Path, line: int, cells: list[str]) -> FloatArray:
     try:
         return np.array([float(c) for c in cells])
     except ValueError as exc:
-        raise ValueError(f"height_map.csv {path}: line {line} holds a non-number ({exc})") from None
+        raise InputError(f"height_map.csv {path}: line {line} holds a non-number ({exc})") from None
 
 
 def _grid_solid(

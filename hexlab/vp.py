@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicHermiteSpline
 
+from hexlab.errors import HexlabError, InputError
 from hexlab.frames import matrix_to_bryant, matrix_to_quaternion, quaternion_to_matrix
 from hexlab.mjcf import ACTUATOR_COUNT, VpSettings
 from hexlab.planner import MotionPlan
@@ -58,7 +59,7 @@ REPORT_KEYS = ("mass_kg", "vp_mass_kg", "sum_fz_mean_rel", "sum_fz_p05_rel", "su
 Progress = Callable[[float], None]
 
 
-class VpError(ValueError):
+class VpError(HexlabError):
     """A run the virtual prototype cannot simulate (no dynamics, a diverging simulation)."""
 
 
@@ -98,7 +99,7 @@ def run_vp(scenario: Scenario, settings: VpSettings = VpSettings(), result: Resu
 
         result = simulate(scenario)
     elif result.scenario != scenario:
-        raise ValueError("run_vp: the result given was computed for another scenario")
+        raise InputError("run_vp: the result given was computed for another scenario")
     if "tau1_coxa" not in result.series:
         raise VpError("the virtual prototype needs the inverse dynamics: the run is kinematics-only")
     if settings.timestep > scenario.time_step:

@@ -37,7 +37,7 @@ def test_every_column_and_key_of_a_run_is_defined_and_every_definition_is_used(r
     assert set(full.summary) == keys
     assert set(kinematic.summary) <= keys
     assert describe("tau4_femur").unit == "N·m" and describe("f2_z").frame == "G0"
-    with pytest.raises(KeyError, match="f7_z"):
+    with pytest.raises(ValueError, match="f7_z"):
         describe("f7_z")
 
 

@@ -57,3 +57,29 @@ def test_docs_python_md_runs(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     assert "P_av = " in out.stdout and "needs μ ≥ " in out.stdout and "duty_factor" in out.stdout
     assert (tmp_path / "forces.png").stat().st_size > 10_000 and (tmp_path / "sweep.png").stat().st_size > 10_000
+
+
+def test_one_error_hierarchy_with_its_data() -> None:
+    from pathlib import Path
+
+    for name in ("ScenarioError", "InputError", "UnreachableFootError", "InfeasibleRunError", "MissingExtraError",
+                 "JobQueueFullError", "StoreUnavailableError"):
+        assert issubclass(getattr(hexlab, name), hexlab.HexlabError) and issubclass(hexlab.HexlabError, ValueError)
+    with pytest.raises(hexlab.ScenarioError) as err:
+        hexlab.simulate("tripod-flat", gait__duty_factor=0.3)
+    assert (err.value.field, err.value.value) == ("gait.duty_factor", 0.3) and "0.5" in err.value.limit
+    with pytest.raises(hexlab.UnreachableFootError) as far:
+        hexlab.simulate("tripod-flat", stance__body_height=0.2)
+    assert far.value.leg in range(1, 7) and far.value.time is not None and far.value.distance > far.value.limit
+    with pytest.raises(hexlab.InfeasibleRunError) as bad:
+        hexlab.simulate("book-3.3.1").check_feasible()
+    assert bad.value.tipping_steps == 27 and bad.value.first_s == pytest.approx(2.25)
+    from hexlab.errors import require
+
+    with pytest.raises(hexlab.MissingExtraError, match=r"pip install 'hexlab\[nope\]'"):
+        require("no_such_module_here", "the thing", "nope")
+    # no bare ValueError or KeyError raised anywhere in the engine
+    for path in (ROOT / "hexlab").rglob("*.py"):
+        text = path.read_text()
+        assert "raise ValueError(" not in text and "raise KeyError(" not in text, path.relative_to(ROOT)
+    assert Path(hexlab.__file__).parent == ROOT / "hexlab"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from importlib import resources
 
+from hexlab.errors import ScenarioError
 from hexlab.scenario import Scenario
 
 DEFAULT = "tripod-flat"
@@ -28,7 +29,12 @@ def describe(name: str) -> str:
 
 
 def load(name: str) -> Scenario:
-    """The scenario of preset ``name``; ``KeyError`` lists the known names."""
+    """The scenario of preset ``name``.
+
+    Raises:
+        hexlab.errors.ScenarioError: no such preset (also a ``KeyError``); the message lists them.
+    """
     if name not in names():
-        raise KeyError(f"no preset {name!r}; known presets: {', '.join(names())}")
+        raise ScenarioError(f"no preset {name!r}; known presets: {', '.join(names())}", field="preset", value=name,
+                            limit=", ".join(names()))
     return Scenario.model_validate_json(resources.files(__package__).joinpath(f"{name}.json").read_text())

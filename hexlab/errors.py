@@ -1,0 +1,139 @@
+"""hexlab's errors: one hierarchy under :class:`HexlabError`, each carrying the data it names.
+
+Every error is a ``ValueError`` (a request the engine cannot honour, not a bug), so code that
+catches ``ValueError`` keeps working. The command line maps them to exit codes, the REST API to
+status codes and the lab to notifications, each in one place:
+
+=========================  =========================================  ====  =====
+error                      raised when                                exit  HTTP
+=========================  =========================================  ====  =====
+:class:`ScenarioError`     a scenario field, preset or file is wrong  2     422
+:class:`InputError`        a library function gets an argument it     2     422
+                           cannot use (a shape, a range)
+:class:`UnreachableFootError`  a planned foothold is out of a leg's   3     422
+                           reach
+:class:`InfeasibleRunError`  a run has infeasible or tipping steps     3     —
+                           and the caller asked for a feasible one
+:class:`MissingExtraError`  an optional part is not installed         2     501
+:class:`JobQueueFullError`  the job queue is full                     —     429
+:class:`StoreUnavailableError`  the job store cannot be written       —     507
+=========================  =========================================  ====  =====
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+
+class HexlabError(ValueError):
+    """The base of every error hexlab raises on purpose."""
+
+
+class ScenarioError(HexlabError, KeyError):
+    """A scenario that cannot be built: an unknown preset or field path, a value out of range, a
+    file that is not a scenario. ``field`` is the dotted path (or ``"preset"``, ``"file"``),
+    ``value`` what was given, ``limit`` what is allowed (text), where known.
+
+    It is also a ``KeyError``, as the unknown-path errors of earlier versions were.
+    """
+
+    def __init__(self, message: str, *, field: str | None = None, value: Any = None, limit: str | None = None,
+                 errors: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.field, self.value, self.limit = field, value, limit
+        self.errors = errors or [message]
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class InputError(HexlabError):
+    """An argument a library function cannot use: ``argument`` names it, ``value`` is what was
+    given (or its shape), ``expected`` what would do."""
+
+    def __init__(self, message: str, *, argument: str | None = None, value: Any = None,
+                 expected: str | None = None) -> None:
+        super().__init__(message)
+        self.argument, self.value, self.expected = argument, value, expected
+
+
+class UnreachableFootError(HexlabError):
+    """A foot target the leg cannot reach; names the leg, the time, the target and the limit.
+
+    ``kind`` says which constraint fails: ``"coxa offset"`` (the target lies within the leg-plane
+    offset of the coxa axis), ``"beyond reach"`` (farther from the femur joint, in the leg plane,
+    than l2 + l3) or ``"knee folded"`` (nearer than |l2 − l3|). ``distance`` and ``limit`` (m) are
+    the two numbers that condition compares; ``hint`` says which inputs would bring the foot back.
+    ``target`` is the foot from the hip in the body frame L0 (m), ``time`` the step's time (s).
+    """
+
+    def __init__(self, leg: int, time: float | None, target: ArrayLike, kind: str, distance: float,
+                 limit: float, condition: str, hint: str = "") -> None:
+        self.leg, self.time, self.target = leg, time, np.asarray(target)
+        self.kind, self.distance, self.limit, self.condition, self.hint = kind, distance, limit, condition, hint
+        from hexlab.robot import LEG_NAMES  # robot.py raises InputError: import it here, not at the top
+
+        when = f" at t = {time:.3f} s" if time is not None else ""
+        x, y, z = self.target
+        super().__init__(
+            f"leg {leg} ({LEG_NAMES[leg - 1]}) cannot reach its foot target{when} "
+            f"({x:.4f}, {y:.4f}, {z:.4f}) m from the hip (body frame): {condition}" + (f"; {hint}" if hint else "")
+        )
+
+    def with_hint(self, hint: str) -> UnreachableFootError:
+        """The same error with ``hint`` (which inputs would bring the foot back) appended."""
+        return UnreachableFootError(self.leg, self.time, self.target, self.kind, self.distance, self.limit,
+                                    self.condition, hint)
+
+
+class InfeasibleRunError(HexlabError):
+    """A run with steps that break a limit, where the caller wanted a feasible one
+    (:meth:`hexlab.results.Result.check_feasible`). ``steps`` infeasible steps, the first at
+    ``first_s`` (s); ``tipping_steps`` of them tip; ``warnings`` are the run's."""
+
+    def __init__(self, message: str, *, steps: int, first_s: float | None, tipping_steps: int,
+                 warnings: list[str]) -> None:
+        super().__init__(message)
+        self.steps, self.first_s, self.tipping_steps, self.warnings = steps, first_s, tipping_steps, warnings
+
+
+class MissingExtraError(HexlabError, ImportError):
+    """An optional part of hexlab is not installed: ``feature`` needs the ``extra``."""
+
+    def __init__(self, feature: str, extra: str) -> None:
+        super().__init__(f"{feature} needs hexlab's '{extra}' extra: pip install 'hexlab[{extra}]'")
+        self.feature, self.extra = feature, extra
+
+
+class JobQueueFullError(HexlabError):
+    """The REST API's job queue holds ``limit`` queued jobs already."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(f"the job queue is full ({limit} jobs waiting); retry when one has finished")
+        self.limit = limit
+
+
+class StoreUnavailableError(HexlabError):
+    """The job store at ``path`` cannot be written (``reason``: a full disk, a read-only folder)."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        super().__init__(f"the job store {path} cannot be written: {reason}")
+        self.path, self.reason = path, reason
+
+
+def require(module: str, feature: str, extra: str) -> Any:
+    """Import ``module`` for ``feature``, or raise :class:`MissingExtraError` naming the ``extra``."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise MissingExtraError(feature, extra) from err
+
+
+__all__ = ["HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError",
+           "ScenarioError", "StoreUnavailableError", "UnreachableFootError", "require"]

@@ -18,7 +18,7 @@ uv:
 
 # runtime and the virtual prototype's MuJoCo (make lab); the dev extra adds the test tools (make test, make bench)
 $(VENV)/.synced-runtime: pyproject.toml uv.lock | uv
-	$(UV) sync --frozen --extra vp
+	$(UV) sync --frozen --extra server --extra vp
 	rm -f $(VENV)/.synced-dev
 	touch $@
 

@@ -2,8 +2,9 @@
 virtual prototype, serving.
 
 Every failure caused by the input ends with a one-line ``hexlab: error: ...`` message on stderr
-and exit status 2 (bad input) or 3 (a physically impossible request); never a traceback. A closed
-pipe (``hexlab robot | head``) ends quietly.
+and exit status 2 (bad input, a missing extra) or 3 (a physically impossible request); never a
+traceback. :func:`main` maps hexlab's errors (:mod:`hexlab.errors`) to those codes in one place.
+A closed pipe (``hexlab robot | head``) ends quietly.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from hexlab.errors import HexlabError, InfeasibleRunError, UnreachableFootError
 from hexlab.robot import Robot, book_robot
 
 EXIT_BAD_INPUT = 2
@@ -53,6 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as err:
         print(f"hexlab: error: {err}", file=sys.stderr)
         return err.code
+    except HexlabError as err:  # the one place hexlab's errors become exit codes
+        print(f"hexlab: error: {err}", file=sys.stderr)
+        return EXIT_IMPOSSIBLE if isinstance(err, (UnreachableFootError, InfeasibleRunError)) else EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader went away (| head): stop quietly, as other tools do
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -262,6 +262,10 @@ def _cmd_vp(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
+    from hexlab.errors import require
+
+    for module in ("fastapi", "uvicorn", "viser", "pyarrow"):
+        require(module, "hexlab serve (the REST API and the live lab)", "server")
     from server.app import serve
 
     data_dir = args.data_dir or Path(os.environ.get("HEXLAB_DATA_DIR", "data"))

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexlab.columns import describe
-from hexlab.errors import InfeasibleRunError, InputError
+from hexlab.errors import InfeasibleRunError, InputError, require
 from hexlab.robot import JOINT_NAMES
 from hexlab.scenario import Scenario
 
@@ -88,7 +88,7 @@ class Result:
         """The series as an Arrow table: each field's metadata holds its ``unit``, ``frame`` and
         ``meaning`` (:mod:`hexlab.columns`), the schema's metadata the ``scenario`` and the
         ``summary`` as JSON."""
-        import pyarrow as pa
+        pa = require("pyarrow", "Parquet and Arrow output", "parquet")
 
         fields = []
         for name, values in self.series.items():
@@ -103,18 +103,14 @@ class Result:
 
     def to_pandas(self) -> pd.DataFrame:
         """The series as a pandas DataFrame (one row per time step; units in ``df.attrs["units"]``)."""
-        try:
-            import pandas  # noqa: F401
-        except ImportError as err:
-            raise ImportError("Result.to_pandas needs pandas: pip install pandas") from err
+        require("pandas", "Result.to_pandas", "report")
         frame = self.to_arrow().to_pandas()
         frame.attrs["units"] = {name: describe(name).unit for name in self.series}
         return frame
 
     def to_parquet(self) -> bytes:
         """The series as a Parquet file (bytes), with the metadata of :meth:`to_arrow`."""
-        import pyarrow.parquet as pq
-
+        pq = require("pyarrow.parquet", "Parquet output", "parquet")
         sink = io.BytesIO()
         pq.write_table(self.to_arrow(), sink)
         return sink.getvalue()

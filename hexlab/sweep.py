@@ -13,6 +13,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from hexlab.errors import require
 from hexlab.kinematics import UnreachableFootError
 from hexlab.scenario import Scenario
 from hexlab.simulate import simulate
@@ -73,10 +74,7 @@ class SweepTable:
 
     def to_pandas(self) -> pd.DataFrame:
         """The table as a pandas DataFrame, one row per grid point, string columns kept as strings."""
-        try:
-            import pandas
-        except ImportError as err:
-            raise ImportError("SweepTable.to_pandas needs pandas: pip install pandas") from err
+        pandas = require("pandas", "SweepTable.to_pandas", "report")
         frame = pandas.DataFrame(self.rows, columns=self.columns)
         for column in ("warnings", "error", "regeneration", "friction_model", "name"):
             if column in frame:

@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from hexlab.errors import InputError
+from hexlab.errors import InputError, require
 from hexlab.results import FORMATS, json_safe
 
 
@@ -45,8 +45,8 @@ def table_csv(columns: list[str], rows: list[dict[str, Any]]) -> str:
 
 def table_parquet(columns: list[str], rows: list[dict[str, Any]]) -> bytes:
     """A Parquet file of the table; a column of mixed types is kept as JSON strings."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    pa = require("pyarrow", "Parquet tables", "parquet")
+    pq = require("pyarrow.parquet", "Parquet tables", "parquet")
 
     arrays = {}
     for c in columns:

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicHermiteSpline
 
-from hexlab.errors import HexlabError, InputError
+from hexlab.errors import HexlabError, InputError, require
 from hexlab.frames import matrix_to_bryant, matrix_to_quaternion, quaternion_to_matrix
 from hexlab.mjcf import ACTUATOR_COUNT, VpSettings
 from hexlab.planner import MotionPlan
@@ -125,7 +125,7 @@ class RawRecord:
 def simulate_plan(motion: MotionPlan, series: dict[str, NDArray[Any]], settings: VpSettings,
                   progress: Progress | None = None) -> RawRecord:
     """Settle, then drive the MuJoCo robot along ``motion`` with ``series``' torques as feed-forward."""
-    import mujoco
+    mujoco = require("mujoco", "the virtual prototype", "vp")
 
     xml, fields = world_mjcf(motion, settings)
     model = mujoco.MjModel.from_xml_string(xml)
@@ -206,7 +206,7 @@ def _foot_forces(model: Any, data: Any, foot_of_geom: dict[int, int], wrench: Fl
     A contact's frame has the normal from geom1 to geom2 as first row; :func:`mujoco.mj_contactForce`
     gives the force of geom1 on geom2 in that frame.
     """
-    import mujoco
+    mujoco = require("mujoco", "the virtual prototype", "vp")
 
     out = np.zeros((6, 3))
     for k in range(data.ncon):

@@ -25,6 +25,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 from numpy.typing import NDArray
 
+from hexlab.errors import require
 from hexlab.frames import matrix_to_quaternion
 from hexlab.mjcf import VpSettings, fmt_number, fmt_vector, robot_mjcf
 from hexlab.planner import MotionPlan
@@ -115,7 +116,7 @@ def ground_geoms(world: ET.Element, asset: ET.Element, motion: MotionPlan, radiu
 
 def fill_hfields(model: object, fields: list[HeightField]) -> None:
     """Copy the samples of ``fields`` into a compiled ``mujoco.MjModel``."""
-    import mujoco
+    mujoco = require("mujoco", "the virtual prototype", "vp")
 
     for field in fields:
         hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, field.name)

@@ -70,7 +70,7 @@ def test_make_lab_installs_the_runtime_only_and_takes_its_ports() -> None:
     out = subprocess.run(["make", "-n", "-B", "lab", "PORT=8001", "LAB_PORT=8081", "HOST=0.0.0.0"],
                          capture_output=True, text=True, cwd=ROOT, check=True).stdout
     sync = [line for line in out.splitlines() if " sync " in line]
-    assert sync and all("--extra dev" not in line for line in sync)
+    assert sync and all("--extra dev" not in line and "--extra server" in line for line in sync)
     assert "hexlab serve --host 0.0.0.0 --port 8001 --lab-port 8081" in out
     test = subprocess.run(["make", "-n", "-B", "test"], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert any(" sync " in line and "--extra dev" in line for line in test.splitlines())

@@ -70,6 +70,13 @@ def test_the_wheel_carries_the_meshes_and_exports_a_urdf_that_travels(installed:
     assert "site-packages" in site and Path(site.strip(), "trunk.stl").is_file()
 
 
-def test_the_bare_wheel_runs_a_preset(installed: Path, tmp_path: Path) -> None:
+def test_the_bare_wheel_runs_a_preset_and_names_the_extras_it_lacks(installed: Path, tmp_path: Path) -> None:
     out = _run(installed / "hexlab", "simulate", "--preset", "tripod-flat", "--set", "gait.cycles=1", cwd=tmp_path)
     assert '"feasible": true' in out.stdout
+    for args, extra in ((["serve"], "server"), (["vp", "--preset", "tripod-flat", "--set", "gait.cycles=1"], "vp"),
+                        (["simulate", "--preset", "tripod-flat", "--set", "gait.cycles=1", "--out", "run.parquet"],
+                         "parquet")):
+        run = subprocess.run([str(installed / "hexlab"), *args], capture_output=True, text=True, cwd=tmp_path,
+                             timeout=300)
+        assert run.returncode == 2, (args, run.stderr)
+        assert run.stderr.strip().endswith(f"pip install 'hexlab[{extra}]'") and "Traceback" not in run.stderr

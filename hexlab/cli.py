@@ -13,8 +13,8 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from hexlab.errors import HexlabError, InfeasibleRunError, UnreachableFootError
 from hexlab.robot import Robot, book_robot
@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
-def command(sub: argparse._SubParsersAction, name: str, summary: str, example: str,  # type: ignore[type-arg]
+def command(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, summary: str, example: str,
             details: str = "") -> argparse.ArgumentParser:
     """A subcommand with a one-line ``summary`` (the list in ``hexlab --help``), a description
     and an ``example`` in its own ``--help``."""

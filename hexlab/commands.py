@@ -14,7 +14,7 @@ from hexlab.cli import EXIT_IMPOSSIBLE, CliError, command
 from hexlab.scenario import Scenario, describe_errors, parse_value
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the scenario commands to the ``hexlab`` parser."""
     pre = command(sub, "presets", "list the preset scenarios with a line each, or print one",
                   "hexlab presets --show book-3.3.1 > mine.json")

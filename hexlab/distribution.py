@@ -83,7 +83,7 @@ class FootConstraints:
         """Which of ``legs`` slide (carry slip equalities instead of static friction)."""
         if self.slip_rows is None:
             return np.zeros(len(legs), dtype=bool)
-        return np.isfinite(self.slip_rows[legs]).all(axis=(1, 2))
+        return np.asarray(np.isfinite(self.slip_rows[legs]).all(axis=(1, 2)))
 
 
 @dataclass(frozen=True)
@@ -158,8 +158,8 @@ class _Step:
         sliding = feet.sliding(self.legs)
         self.static = np.flatnonzero(~sliding)  # indices into legs with static friction
         self.sliding = np.flatnonzero(sliding)
-        self.slip = (_block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k) if len(self.sliding)
-                     else np.zeros((0, self.n)))
+        self.slip = (_block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k)
+                     if feet.slip_rows is not None and len(self.sliding) else np.zeros((0, self.n)))
         self.normals = _block_diag(self.basis[:, None, :, 2])  # (k, n): row i is n_i·F_i
         self.sides = friction_sides(feet.model)
         static_basis = self.basis[self.static]

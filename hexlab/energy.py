@@ -172,7 +172,7 @@ def energy_per_cycle(t: ArrayLike, power: ArrayLike, cycle_ends: ArrayLike) -> F
     tol = 1e-6 * float(np.min(np.diff(tt)))
     cycle_of = np.searchsorted(ends, tt - tol, side="left")
     keep = cycle_of < ends.size
-    return np.bincount(cycle_of[keep], weights=(sample_weights(tt) * p)[keep], minlength=ends.size)
+    return np.bincount(cycle_of[keep], weights=(sample_weights(tt) * p)[keep], minlength=ends.size).astype(float)
 
 
 def specific_energy(energy_j: float, mass_kg: float, distance_m: float, g: float = G) -> float:

@@ -28,7 +28,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 
-
 class HexlabError(ValueError):
     """The base of every error hexlab raises on purpose."""
 

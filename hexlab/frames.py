@@ -114,9 +114,9 @@ def matrix_to_quaternion(r: ArrayLike) -> FloatArray:
 
 def quaternion_to_matrix(q: ArrayLike) -> FloatArray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(w, x, y, z)`` (normalised first)."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    unit: FloatArray = np.asarray(q, dtype=float)
+    unit = unit / np.linalg.norm(unit, axis=-1, keepdims=True)
+    w, x, y, z = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
     return _stack(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

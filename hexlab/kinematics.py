@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hexlab.frames import rot_y, rot_z
 from hexlab.errors import UnreachableFootError
+from hexlab.frames import rot_y, rot_z
 from hexlab.robot import SIDE_SIGN, Robot
 
 FloatArray = NDArray[np.float64]
@@ -201,7 +201,7 @@ def _wrap(angle: FloatArray) -> FloatArray:
 
 
 def _raise_unreachable(robot: Robot, k: FloatArray, k4_sq: FloatArray, c3: FloatArray,
-                       bad: FloatArray, times: ArrayLike | None) -> None:
+                       bad: NDArray[np.bool_], times: ArrayLike | None) -> None:
     flat = np.argwhere(bad.reshape(-1, 6))[0]
     step, leg = int(flat[0]), int(flat[1])
     target = k.reshape(-1, 6, 3)[step, leg]

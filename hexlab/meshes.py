@@ -98,4 +98,6 @@ def _cylinder(radius: float, height: float, center: tuple[float, float, float], 
 
 
 def _merge(*meshes: trimesh.Trimesh) -> trimesh.Trimesh:
-    return trimesh.util.concatenate(meshes)
+    merged = trimesh.util.concatenate(meshes)
+    assert isinstance(merged, trimesh.Trimesh)
+    return merged

@@ -16,14 +16,14 @@ from numpy.typing import NDArray
 from hexlab.contact import (
     ContactParams,
     contact_arm,
-    friction_coefficient,
-    moment_map,
-    required_friction,
-    terrain_basis,
-    pad_tilt,
     footpad_geometry,
+    friction_coefficient,
     impact_direction,
+    moment_map,
+    pad_tilt,
+    required_friction,
     slip_friction_rows,
+    terrain_basis,
     touchdown_impact,
 )
 from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute, required_mu
@@ -162,12 +162,12 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     if scenario.dynamics.impact == "superpose":
         landing = _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, steps)
         impact_tau_max = float(np.abs(torques[landing]).max()) if landing.any() else 0.0
-        for k in np.flatnonzero(landing):
-            for leg, joint in zip(*np.nonzero(np.abs(torques[k]) > limit + TOLERANCE)):
-                value = float(torques[k, leg, joint])
-                problems.add(int(k), [Violation("impact torque", int(leg) + 1, abs(value) - limit,
-                                                JOINT_NAMES[joint], value)])
-                feasible[k] = False
+        for row in np.flatnonzero(landing):
+            for leg, joint in zip(*np.nonzero(np.abs(torques[row]) > limit + TOLERANCE)):
+                value = float(torques[row, leg, joint])
+                problems.add(int(row), [Violation("impact torque", int(leg) + 1, abs(value) - limit,
+                                                  JOINT_NAMES[joint], value)])
+                feasible[row] = False
 
     tau = torques.reshape(n, 18)
     qd = motion.qd.reshape(n, 18)
@@ -304,7 +304,8 @@ def _cone_mu_max(steps: list[AffineTorques], contact: NDArray[np.bool_], feet: l
     """The run's μ needed in the exact cone. Each step's forces that hold it in the pyramid at
     its μ* are cone-feasible at their cone ratio, an upper bound of the step's cone μ*; steps
     are solved as cone programs in the order of that bound, until it falls below the best."""
-    bounds = np.array([float(np.max(required_friction(f[contact[k]], feet[k].basis[contact[k], :, 2]), initial=0.0))
+    bounds = np.array([0.0 if f is None else  # a tipping step: none here, where the run has a μ at all
+                       float(np.max(required_friction(f[contact[k]], feet[k].basis[contact[k], :, 2]), initial=0.0))
                        for k, f in enumerate(holding)])
     best = 0.0
     for k in np.argsort(-bounds):

@@ -109,7 +109,7 @@ def cycle_clock(scenario: Scenario) -> CycleClock:
     stride = scenario.gait.stroke / scenario.gait.duty_factor
     period = stride / scenario.motion.speed
     n = scenario.gait.cycles
-    ends = scenario.motion.ramp_time / 2.0 + period * np.arange(1, n + 1)
+    ends: FloatArray = scenario.motion.ramp_time / 2.0 + period * np.arange(1, n + 1, dtype=float)
     ends[-1] = n * period + scenario.motion.ramp_time
     return CycleClock(ends=ends)
 
@@ -117,7 +117,7 @@ def cycle_clock(scenario: Scenario) -> CycleClock:
 def time_grid(scenario: Scenario, t_end: float) -> FloatArray:
     """t = 0, h, 2h, … and the end time t3 itself when it is not a multiple of h."""
     h = scenario.time_step
-    t = np.arange(int(math.floor(t_end / h + 1e-9)) + 1) * h
+    t: FloatArray = np.arange(int(math.floor(t_end / h + 1e-9)) + 1, dtype=float) * h
     return t if t_end - t[-1] < 1e-9 else np.append(t, t_end)
 
 
@@ -416,6 +416,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         point = xy + rot_z(yaw)[:2, :2] @ neutral[:2]
         if method1:
             table = scenario.terrain.landing_heights
+            assert table is not None  # method1 means the table is given
             z = 0.0 if z_prev is None else z_prev + table[leg][swing_index]
         else:
             z = float(terrain.height(point[0], point[1]))
@@ -460,6 +461,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         if fixed_swing:
             landing = trunk.advance(lift_point, swing_length)
             if method1:
+                assert scenario.terrain.landing_heights is not None
                 landing[2] = lift_point[2] + scenario.terrain.landing_heights[leg][index]
             else:
                 landing[2] = float(terrain.height(landing[0], landing[1]))

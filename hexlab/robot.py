@@ -185,7 +185,7 @@ class Robot(_Frozen):
     def body_com(self) -> NDArray[np.float64]:
         """COM C0 of trunk plus payload from P0 in L0 (Eq. 3.134), m."""
         parts = self.body_parts
-        return sum(p.mass * np.array(p.com) for p in parts) / self.body_mass
+        return np.sum([p.mass * np.array(p.com) for p in parts], axis=0) / self.body_mass
 
     @cached_property
     def body_inertia(self) -> NDArray[np.float64]:

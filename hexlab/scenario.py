@@ -80,17 +80,16 @@ class TerrainSection(Section):
         """The :class:`~hexlab.terrain.Terrain` these settings describe (heights in G);
         ``start_y`` (m) is P0's start along +Y of G, from which ``stair_start`` is measured."""
         eta_g = (math.radians(self.slope_deg), math.radians(self.bank_deg), math.radians(self.heading_deg))
-        common = {"eta_g": eta_g, "mu": self.mu}
         if self.kind == "stairs":
             return Staircase(self.stair_rise, self.stair_tread, start_y + self.stair_start, self.stair_direction,
-                             self.stair_count, **common)
+                             self.stair_count, eta_g=eta_g, mu=self.mu)
         if self.kind == "rough":
-            return RoughTerrain(self.rough_amplitude, self.rough_wavelength, self.rough_seed, **common)
+            return RoughTerrain(self.rough_amplitude, self.rough_wavelength, self.rough_seed, eta_g=eta_g, mu=self.mu)
         if self.kind == "heightmap":
             assert self.heightmap is not None
             grid = self.heightmap
-            return HeightMapTerrain(np.array(grid.x), np.array(grid.y), np.array(grid.z), **common)
-        return FlatTerrain(**common)
+            return HeightMapTerrain(np.array(grid.x), np.array(grid.y), np.array(grid.z), eta_g=eta_g, mu=self.mu)
+        return FlatTerrain(eta_g=eta_g, mu=self.mu)
 
     @model_validator(mode="after")
     def _consistent(self) -> TerrainSection:

@@ -27,6 +27,7 @@ Sign conventions (all margins)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,8 +44,8 @@ _EZ = np.array([0.0, 0.0, 1.0])
 _REL_TOL = 1e-12  # relative tolerance of the hull's collinearity / duplicate tests
 
 
-def _frozen(a: ArrayLike, dtype: type = float) -> NDArray:
-    out = np.array(a, dtype=dtype)
+def _frozen(a: ArrayLike, dtype: type = float) -> NDArray[Any]:
+    out: NDArray[Any] = np.array(a, dtype=dtype)
     out.setflags(write=False)
     return out
 

@@ -22,7 +22,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -504,7 +504,7 @@ class HeightMapTerrain(Terrain):
         size = axis[i + 1] - axis[i]
         return i, (qc - axis[i]) / size, size, (q >= axis[0]) & (q <= axis[-1])
 
-    def _corners(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.generic], ...]:
+    def _corners(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[Any], ...]:
         """Corners ``z00, z10, z01, z11`` (first digit: +x), then ``tx, ty, dx, dy, in_x, in_y``."""
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         i, tx, dx, in_x = self._cell(self.x, x)
@@ -671,7 +671,7 @@ def _grid_solid(
     n_top = top.shape[0]
     g_xy = top[[g[0] for g in groups], :2]
     bottom = np.column_stack([g_xy, np.full(len(groups), z_bottom)])
-    centres = []
+    centres: list[FloatArray] = []
     wall: list[list[int]] = []
     n_groups = len(groups)
     for g in range(n_groups):

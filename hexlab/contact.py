@@ -1,20 +1,21 @@
-"""The book's three-dimensional foot–ground contact model (spec dynamics §5, App. A.10).
+"""The book's three-dimensional foot–ground contact model (book §4.1.3, App. A.10).
 
 Pure, vectorised functions of the contact state; nothing here knows about legs, time or the QP.
 
-Frames (spec §0.1): ``G0`` is the world; ``G`` is the terrain frame (its z axis is the terrain
-normal of a planar terrain); the contact frame ``N_i3`` is parallel to ``G``. Functions that take
-a ``normal_g`` work with any local terrain normal given in G components, so uneven terrain is
-covered; with ``normal_g = (0, 0, 1)`` they reduce to the book's N_i3 expressions.
+Frames (book §3.2.1, Eqs. A.31–A.32): ``G0`` is the world; ``G`` is the terrain frame (its z
+axis is the terrain normal of a planar terrain); the contact frame ``N_i3`` is parallel to ``G``.
+Functions that take a ``normal_g`` work with any local terrain normal given in G components, so
+uneven terrain is covered; with ``normal_g = (0, 0, 1)`` they reduce to the book's N_i3
+expressions.
 
 Units are SI: m, m/s, N, N·m, rad. Vector arguments broadcast over leading axes: ``(n, 3)``
 normals give ``(n, ...)`` results.
 
-Geometry (§5.3). The footpad is a cylinder of diameter d whose bottom face is perpendicular to
-the tibia centreline. Its rim point H (the kinematic tip P_i3) is the deepest point, a depth p
-below the terrain. In the section plane through the pad axis and the terrain normal, with ŝ the
-horizontal unit vector from A (where the terrain cuts the face) toward B (where it cuts the side
-wall, the side of H) and ẑ the terrain normal:
+Geometry (App. A.10, Figs. 4.3 and A.3). The footpad is a cylinder of diameter d whose bottom
+face is perpendicular to the tibia centreline. Its rim point H (the kinematic tip P_i3) is the
+deepest point, a depth p below the terrain. In the section plane through the pad axis and the
+terrain normal, with ŝ the horizontal unit vector from A (where the terrain cuts the face) toward
+B (where it cuts the side wall, the side of H) and ẑ the terrain normal:
 ``A = (0, 0)``, ``H = (a cos δ, -p)``, ``B = (p cot δ + p tan δ, 0)``,
 ``C_i = (r_e cos δ + h_c tan δ, -h_c)`` and the effective contact point ``P'_i3 = (C_i,ŝ, 0)``.
 """
@@ -34,9 +35,9 @@ from hexlab.profiles import step
 FloatArray = NDArray[np.float64]
 
 DELTA_MIN = np.radians(1.0)
-"""Lower clamp of the pad tilt δ (rad), spec §5.3."""
+"""Lower clamp of the pad tilt δ (rad); the geometry of App. A.10 needs 0 < δ < π/2."""
 DELTA_MAX = np.radians(89.0)
-"""Upper clamp of the pad tilt δ (rad), spec §5.3."""
+"""Upper clamp of the pad tilt δ (rad); the geometry of App. A.10 needs 0 < δ < π/2."""
 
 _DEGENERATE = 1e-9  # below this |tangential part| of a unit vector, a direction is undefined
 _SERIES_Q = 0.25  # thin-segment series used for q = a/(d-a) <= this (error < 1e-15)
@@ -46,7 +47,7 @@ _BETA_K = {1: 4.0 / 15.0, 2: 16.0 / 105.0}  # B(k+1, 3/2)
 
 @dataclass(frozen=True)
 class ContactParams:
-    """Contact and friction parameters, Table 4.2 in SI (spec §1.5, §13 B1).
+    """Contact and friction parameters, Table 4.2 in SI (K in N/m^e with the penetration in m).
 
     Attributes:
         stiffness: K of the IMPACT force, N/m^e (penetration in metres).
@@ -97,10 +98,10 @@ def _require(name: str, value: float, limit: str, ok: bool) -> None:
 def impact_normal_force(
     penetration: ArrayLike, penetration_rate: ArrayLike, params: ContactParams
 ) -> FloatArray:
-    """IMPACT normal force (B4.21–4.24) in penetration form, N.
+    """IMPACT normal force (book Eqs. 4.21–4.24) in penetration form, N.
 
     ``F = K δ^e + C_max · STEP(δ, 0, 0, p, 1) · δ̇`` for ``δ > 0`` and 0 otherwise, clamped to
-    ``F >= 0`` (no adhesion, §13 B3). ``δ`` (m) is the depth of the pad edge H below the terrain,
+    ``F >= 0`` (no adhesion). ``δ`` (m) is the depth of the pad edge H below the terrain,
     ``δ̇`` (m/s) its rate, positive while penetrating (``δ̇ = -ż``).
     """
     pen = np.asarray(penetration, dtype=float)
@@ -112,12 +113,12 @@ def impact_normal_force(
 
 
 def friction_coefficient(v: ArrayLike, params: ContactParams) -> FloatArray:
-    """Signed velocity-dependent friction coefficient μ(v) of B4.62–4.65 (ADAMS Coulomb).
+    """Signed velocity-dependent friction coefficient μ(v) of book Eqs. 4.62–4.65 (ADAMS Coulomb).
 
     ``v`` (m/s) is the signed slip speed along the slip line; μ has the opposite sign, so the
     tangential friction force is ``μ(v) · F_n`` along the slip line (F_n the terrain-normal
-    component, §13 B10). ``|μ| = μ_d`` above ``v_d``, rises to ``μ_s`` at ``v_s`` by a STEP, and
-    passes through 0 at ``v = 0`` by ``STEP(v, -v_s, μ_s, v_s, -μ_s)``.
+    component; the book multiplies by F_z in G0). ``|μ| = μ_d`` above ``v_d``, rises to ``μ_s``
+    at ``v_s`` by a STEP, and passes through 0 at ``v = 0`` by ``STEP(v, -v_s, μ_s, v_s, -μ_s)``.
     """
     v = np.asarray(v, dtype=float)
     speed = np.abs(v)
@@ -133,7 +134,7 @@ def friction_coefficient(v: ArrayLike, params: ContactParams) -> FloatArray:
 
 @dataclass(frozen=True)
 class FootpadGeometry:
-    """Engulfed region of a tilted footpad (App. A.10, spec §5.3); lengths in m, angles in rad.
+    """Engulfed region of a tilted footpad (App. A.10); lengths in m, angles in rad.
 
     Attributes:
         delta: pad tilt δ actually used, clamped to [1°, 89°].
@@ -149,7 +150,8 @@ class FootpadGeometry:
         w: length of the force line D → P'_i3 (full face: face centre → terrain, along ẑ).
         chi: angle χ of the impact force from the terrain normal (0 for full face).
         arm: moment arm H → P'_i3 in section components ``(ŝ, ẑ)``, shape ``(..., 2)``.
-        full_face: ``a >= d``: the whole bottom face is engulfed (§13 B8).
+        full_face: ``a >= d``: the whole bottom face is engulfed (a case App. A.10
+            leaves out).
     """
 
     delta: FloatArray
@@ -173,26 +175,26 @@ def footpad_geometry(
     """Closed-form interaction geometry of App. A.10 for pad tilt ``delta`` (rad).
 
     ``delta`` is clamped to [1°, 89°]. ``depth`` is the real penetration of H (m); the geometry
-    uses ``p_geom = max(depth, params.penetration)`` (§13 B8), i.e. ``params.penetration`` when
-    omitted.
+    uses ``p_geom = max(depth, params.penetration)`` (App. A.10 uses p itself), i.e.
+    ``params.penetration`` when omitted.
 
     Partial contact (``a < d``). With ``u`` the along-face distance from the chord into the
     engulfed side and ``M_k = ∫ u^k dA`` over the engulfed part of the face,
-    ``V = tan δ · M1`` (BA.197), ``r_e = M2/M1`` and ``h_c = r_e sin δ / 2`` (BA.203–A.209).
-    ``M1`` and ``M2`` are the book's closed forms (denominator/12 and numerator/192 of BA.205),
+    ``V = tan δ · M1`` (Eq. A.197), ``r_e = M2/M1`` and ``h_c = r_e sin δ / 2`` (Eqs. A.203–A.209).
+    ``M1`` and ``M2`` are the book's closed forms (denominator/12 and numerator/192 of Eq. A.205),
     which are exact for every chord position ``-d/2 < r_b < d/2`` (the book's slice integral
     ``∫_0^Y r_a² dy`` agrees only for ``r_b >= 0``: for ``r_b < 0`` it omits the fully engulfed
     slices ``|y| > Y``). For thin segments
     (``a <= d/5``) those closed forms lose up to all their digits to cancellation, so the same
     integrals are summed as the convergent series
     ``M_k = 2 a^(k+3/2) sqrt(d-a) Σ_n C(1/2, n) q^n B(k+n+1, 3/2)``, ``q = a/(d-a)``.
-    Then ``tan χ = (a - r_e) cos δ / (p - h_c)`` (BA.216) and the arm is
+    Then ``tan χ = (a - r_e) cos δ / (p - h_c)`` (Eq. A.216) and the arm is
     ``(-[(a - r_e) cos δ - h_c tan δ], p)``.
 
-    Full face (``a >= d``, §13 B8): χ = 0, and the arm runs from H to the point of the terrain
-    on the normal through the face centre, ``(-(d/2) cos δ, p)`` (for the normal force this is
-    the same moment as an arm to the face centre itself, and it keeps P'_i3 on the terrain as
-    §5.1 requires). V, h_c and r_e are those of the whole engulfed cylinder.
+    Full face (``a >= d``, not covered by App. A.10): χ = 0, and the arm runs from H to the point
+    of the terrain on the normal through the face centre, ``(-(d/2) cos δ, p)`` (for the normal
+    force this is the same moment as an arm to the face centre itself, and it keeps P'_i3 on the
+    terrain, as in the book's Fig. 4.2). V, h_c and r_e are those of the whole engulfed cylinder.
     """
     d = params.pad_diameter
     radius = d / 2.0
@@ -237,7 +239,7 @@ def footpad_geometry(
 def _segment_moments(a: FloatArray, d: float) -> tuple[FloatArray, FloatArray]:
     """``M1 = ∫u dA`` and ``M2 = ∫u² dA`` over a disk segment of height ``a`` (0 < a < d), m^3, m^4.
 
-    ``u`` is the distance from the chord. Closed forms of BA.197/A.205 for thick segments, the
+    ``u`` is the distance from the chord. Closed forms of Eqs. A.197/A.205 for thick segments, the
     binomial series (no cancellation) for ``q = a/(d-a) <= 1/4``.
     """
     r_b = d / 2.0 - a
@@ -300,7 +302,9 @@ def terrain_basis(normal_g: ArrayLike, tangent_g: ArrayLike | None = None) -> Fl
 
 
 def pad_tilt(tibia_dir_g: ArrayLike, normal_g: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """Pad tilt δ (rad) and tilt direction ŝ (unit, G components) of the footpad (§5.3, §13 B7).
+    """Pad tilt δ (rad) and tilt direction ŝ (unit, G components) of the footpad, in 3-D.
+
+    Eq. A.186 is the planar form of δ.
 
     ``tibia_dir_g`` is the tibia (pad) centreline direction, either sense, in G components; it
     is the pad-face normal, so ``δ = arccos(|t̂·n̂|) ∈ [0, π/2]`` is the angle between the pad
@@ -332,7 +336,8 @@ def contact_arm(
     params: ContactParams,
     depth: ArrayLike | None = None,
 ) -> FloatArray:
-    """Moment arm ``r_i`` from H (the kinematic tip P_i3) to P'_i3, G components, m (§5.3, B11).
+    """Moment arm ``r_i`` from H (the kinematic tip P_i3) to P'_i3, G components, m (App. A.10;
+    the direction of Eqs. 4.45–4.47).
 
     ``r_i = arm_s ŝ + arm_z n̂`` with ``(arm_s, arm_z)`` = :attr:`FootpadGeometry.arm` of the
     tilt δ and direction ŝ from :func:`pad_tilt`; ``depth`` as in :func:`footpad_geometry`.
@@ -345,7 +350,7 @@ def contact_arm(
 
 
 def moment_map(arm_g: ArrayLike, a_g0g: ArrayLike) -> FloatArray:
-    """Contact-moment matrix ``Γ_i = A^{G0G} [r_i^G]× A^{GG0}`` (B4.49, B4.51), m.
+    """Contact-moment matrix ``Γ_i = A^{G0G} [r_i^G]× A^{GG0}`` (book Eqs. 4.49, 4.51), m.
 
     ``arm_g`` is r_i in G (= N_i3) components, ``a_g0g`` the terrain rotation A^{G0G}; then
     ``T_i^{G0} = Γ_i F_i^{G0}`` = ``(A^{G0G} r_i) × F_i^{G0}``. Shape ``(..., 3, 3)``.
@@ -366,11 +371,11 @@ def impact_direction(
     eps_s: ArrayLike = 0.0,
     normal_g: ArrayLike = (0.0, 0.0, 1.0),
 ) -> FloatArray:
-    """Unit vector of the impact force on the foot, G components (B4.28, §13 B9).
+    """Unit vector of the impact force on the foot, G components (book Eq. 4.28).
 
     ``"geometric"`` (default): ``-sin χ ŝ + cos χ n̂``, i.e. the force line D → P'_i3, leaning
     away from the deepest pad edge. ``"book"``: ``(sin χ cos ε_s, -sin χ sin ε_s, cos χ)`` in the
-    local basis of :func:`terrain_basis` (exactly B4.28 for ``normal_g = ẑ_G``); ŝ is unused.
+    local basis of :func:`terrain_basis` (exactly Eq. 4.28 for ``normal_g = ẑ_G``); ŝ is unused.
     ``chi`` and ``eps_s`` in rad. Shape ``(..., 3)``.
     """
     chi = np.asarray(chi, dtype=float)[..., None]
@@ -396,7 +401,7 @@ def touchdown_impact(
     direction_g: ArrayLike,
     penetration: ArrayLike | None = None,
 ) -> FloatArray:
-    """Superposed touchdown impact force mF_i (B4.35–4.37, §13 A6), G components, N.
+    """Superposed touchdown impact force mF_i (book Eqs. 4.35–4.37), G components, N.
 
     The normal component is ``mF_z = impact_normal_force(penetration, descent_speed)`` with
     ``penetration`` defaulting to ``params.penetration`` and ``descent_speed`` (m/s, positive
@@ -416,7 +421,7 @@ def touchdown_impact(
 # --------------------------------------------------------------------------------------------
 
 FRICTION_MODELS = ("pyramid4", "pyramid8", "cone")
-"""Friction models: the book's inscribed four-sided pyramid (B4.54–4.58), eight sides, the exact cone."""
+"""Friction models: the book's inscribed four-sided pyramid (Eqs. 4.54–4.58), eight sides, the exact cone."""
 
 
 def friction_sides(model: str) -> int | None:
@@ -431,7 +436,7 @@ def friction_face_directions(sides: int) -> tuple[FloatArray, float]:
     """Unit tangential directions (sides, 2) of the faces of an inscribed pyramid, in (e1, e2)
     components, and the face distance κ = cos(π/sides) per unit μ.
 
-    Faces come in opposite pairs (−d, +d); for four sides they are ∓e1, ∓e2 (B4.56). A force
+    Faces come in opposite pairs (−d, +d); for four sides they are ∓e1, ∓e2 (Eq. 4.56). A force
     lies inside the pyramid iff ``d·F_t ≤ μ κ F_n`` for every face d: the polygon's vertices lie
     on the cone's circle, so the pyramid is inscribed in the cone of half-angle atan μ.
     """
@@ -447,7 +452,7 @@ def friction_face_directions(sides: int) -> tuple[FloatArray, float]:
 def friction_pyramid(
     mu: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayLike | None = None, sides: int = 4
 ) -> FloatArray:
-    """Rows Q of the inscribed friction pyramid for G-frame forces (B4.54–4.58).
+    """Rows Q of the inscribed friction pyramid for G-frame forces (book Eqs. 4.54–4.58).
 
     ``Q @ F_g >= 0`` (componentwise) iff ``d·F_t <= μ cos(π/sides) F·n`` for every face
     direction d of :func:`friction_face_directions`; with four sides that is ``|F·e1| <= μ_eff
@@ -490,7 +495,8 @@ def required_friction(force_g: ArrayLike, normal_g: ArrayLike, tangent_g: ArrayL
 def slip_friction_rows(
     mu_v: ArrayLike, normal_g: ArrayLike, slip_dir_g: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
-    """Equality rows ``A_eq F_g = b_eq`` of a slipping stance foot (§13 A5), G components.
+    """Equality rows ``A_eq F_g = b_eq`` of a slipping stance foot, G components (in place of the
+    book's ``Q_i F_i = 0`` of Eqs. 4.59–4.60, which would force F = 0).
 
     They impose ``F_t = -|μ(v)| F_n ŝ_slip``: the tangential component along the slip direction
     (``slip_dir_g`` projected on the terrain plane) equals ``-|μ| F_n`` and the perpendicular

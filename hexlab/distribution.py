@@ -1,12 +1,13 @@
 """Foot-force distribution: the QP that minimises the joint torques (book §4.1.6, App. A.11).
 
 Variables: the force components of the stance feet (G0). Objective ``½ τᵀWτ`` with W = I and
-τ = V + U·F (B4.70–4.71), plus a tiny ridge on F so P is positive definite. Equalities: the six
-floating-base rows of the whole-body Newton–Euler equation (not the book's inconsistent nine of
-BA.232–A.243). Inequalities: contact is unilateral, ``F·n ≥ 0`` on each stance foot's terrain
-normal (B4.61, always hard); friction in the chosen model — the book's inscribed four-sided
-pyramid (B4.54–4.58), an eight-sided one, or the exact Coulomb cone (B4.52) as a second-order
-cone; the torque limits ±τ_max of the stance legs (B4.69). Swing feet carry exactly zero force.
+τ = V + U·F (book Eqs. 4.70–4.71), plus a tiny ridge on F so P is positive definite. Equalities:
+the six floating-base rows of the whole-body Newton–Euler equation (not the book's inconsistent
+nine of Eqs. A.232–A.243). Inequalities: contact is unilateral, ``F·n ≥ 0`` on each stance foot's
+terrain normal (Eq. 4.61, always hard); friction in the chosen model — the book's inscribed
+four-sided pyramid (Eqs. 4.54–4.58), an eight-sided one, or the exact Coulomb cone (Eq. 4.52) as
+a second-order cone; the torque limits ±τ_max of the stance legs (Eq. 4.69). Swing feet carry
+exactly zero force.
 
 A step is solved in up to three stages, never dropped:
 

@@ -2,7 +2,7 @@
 
 With pinocchio's RNEA (gravity included) the floating-base equation of motion is
 ``rnea(q, v, a) = Sᵀτ + Σ_i J_iᵀ w_i`` with the ground wrench ``w_i = [F_i; T_i]`` on foot i
-(world-aligned axes at P_i3) and the contact moment ``T_i = Γ_i F_i`` (spec dynamics §4.3, §5.6).
+(world-aligned axes at P_i3) and the contact moment ``T_i = Γ_i F_i`` (book Eqs. 4.45–4.51).
 So, per step,
 
 * the six base rows are the whole-system Newton–Euler balance ``Σ_i K_i[0:6] F_i = rnea[0:6]``,

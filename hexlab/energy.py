@@ -1,16 +1,18 @@
-"""Mechanical joint power and energy of a run (spec dynamics §9, §13 A4, A10, A11).
+"""Mechanical joint power and energy of a run (book §4.1.7, Eqs. 4.75–4.78).
 
 Only mechanical power is modelled, as in the book: joint torque times **joint rate**
-(``θ̇_i1, β̇_i2, β̇_i3``, spec A4), no motor or friction losses. Arrays are time-major:
-``tau`` and ``qd`` have shape ``(n, 18)`` (n samples, 18 joints; any joint count works).
+(``θ̇_i1, β̇_i2, β̇_i3``, where Eq. 4.75 writes the link's angular velocity in G0; see
+docs/physics.md, "Energy and P_av of case 3.3.1"), no motor or friction losses. Arrays are
+time-major: ``tau`` and ``qd`` have shape ``(n, 18)`` (n samples, 18 joints; any joint count
+works).
 
-Time integration (one rule everywhere, the book's B4.77–4.78)
+Time integration (one rule everywhere, the book's Eqs. 4.77–4.78)
     Sample ``k`` stands for the time step that *ends* at ``t_k`` (backward rectangle rule):
     its weight is ``w_k = t_k - t_{k-1}``, and the first sample gets the first step
     ``w_0 = t_1 - t_0``. For uniform sampling every weight is the step ``h``, so
 
     * ``E = h · Σ_k P_k`` (:func:`energy`),
-    * ``P_av = (1/N) Σ_k P_k`` (:func:`average_power`, the sample mean of B4.77),
+    * ``P_av = (1/N) Σ_k P_k`` (:func:`average_power`, the sample mean of Eq. 4.77),
     * ``E = P_av · T`` with ``T = N·h`` = :func:`sample_duration` (the book's ``N = T/h``).
 
     ``T`` is one step longer than ``t[-1] - t[0]`` because all N samples are counted; if the
@@ -35,10 +37,11 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 G: float = 9.81
-"""Default gravitational acceleration (m/s²), spec §13 B2."""
+"""Default gravitational acceleration (m/s²); the book does not state g."""
 
 RegenerationRule = Literal["absolute", "positive", "signed"]
-"""How negative joint power counts, applied per joint before summing (spec §9, A10):
+"""How negative joint power counts, applied per joint before summing (the book does not say;
+see docs/physics.md, "Energy and P_av of case 3.3.1"):
 
 * ``"absolute"`` (default): ``|τ q̇|``, no regeneration and negative work also costs;
 * ``"positive"``: ``max(τ q̇, 0)``, no regeneration and negative work is free;
@@ -49,15 +52,15 @@ _RULES: tuple[str, ...] = get_args(RegenerationRule)
 
 
 def joint_power(tau: ArrayLike, qd: ArrayLike) -> FloatArray:
-    """Signed mechanical power of every joint, ``P_ij = τ_ij · q̇_ij`` (W), book B4.75.
+    """Signed mechanical power of every joint, ``P_ij = τ_ij · q̇_ij`` (W), book Eq. 4.75.
 
     Args:
         tau: joint torques, shape ``(n, 18)`` (N·m), standard sign (actuator on child link).
         qd: joint rates, shape ``(n, 18)`` (rad/s).
 
     Returns:
-        Shape ``(n, 18)``, in W. The sign of ``tau`` convention (book vs standard, spec §0.4)
-        flips this sign but not the ``"absolute"`` total.
+        Shape ``(n, 18)``, in W. The sign of ``tau`` convention (book vs standard; docs/physics.md,
+        "Torque sign") flips this sign but not the ``"absolute"`` total.
     """
     t = np.asarray(tau, dtype=float)
     w = np.asarray(qd, dtype=float)
@@ -81,7 +84,7 @@ def apply_rule(power: ArrayLike, rule: RegenerationRule = "absolute") -> FloatAr
 
 
 def total_power(tau: ArrayLike, qd: ArrayLike, rule: RegenerationRule = "absolute") -> FloatArray:
-    """Instantaneous total power ``P_in(t_k)`` (W), book B4.76: the rule per joint, then the sum.
+    """Instantaneous total power ``P_in(t_k)`` (W), book Eq. 4.76: the rule per joint, then the sum.
 
     Args:
         tau: joint torques, shape ``(n, 18)`` (N·m).
@@ -122,7 +125,7 @@ def sample_duration(t: ArrayLike) -> float:
 
 
 def average_power(t: ArrayLike, power: ArrayLike) -> float:
-    """Average power ``P_av = (1/N) Σ_k P_in(t_k)`` (W), the sample mean of book B4.77.
+    """Average power ``P_av = (1/N) Σ_k P_in(t_k)`` (W), the sample mean of book Eq. 4.77.
 
     Args:
         t: sample times, shape ``(n,)`` (s), strictly increasing (used only for checking).
@@ -135,7 +138,7 @@ def average_power(t: ArrayLike, power: ArrayLike) -> float:
 
 
 def energy(t: ArrayLike, power: ArrayLike) -> float:
-    """Energy ``E_D = Σ_k w_k P_k`` (J), i.e. ``h · Σ_k P_k`` for uniform step ``h`` (book §9).
+    """Energy ``E_D = Σ_k w_k P_k`` (J), i.e. ``h · Σ_k P_k`` for uniform step ``h`` (book §4.1.7).
 
     Args:
         t: sample times, shape ``(n,)`` (s), strictly increasing, n ≥ 2.
@@ -146,7 +149,8 @@ def energy(t: ArrayLike, power: ArrayLike) -> float:
 
 
 def energy_per_cycle(t: ArrayLike, power: ArrayLike, cycle_ends: ArrayLike) -> FloatArray:
-    """Energy of each gait cycle (J): ``E_c = Σ_{t_k in cycle c} w_k P_k`` (spec §9).
+    """Energy of each gait cycle (J): ``E_c = Σ_{t_k in cycle c} w_k P_k`` (the book, §4.1.7,
+    reports only the total).
 
     Args:
         t: sample times, shape ``(n,)`` (s).
@@ -174,10 +178,11 @@ def energy_per_cycle(t: ArrayLike, power: ArrayLike, cycle_ends: ArrayLike) -> F
 
 
 def specific_energy(energy_j: float, mass_kg: float, distance_m: float, g: float = G) -> float:
-    """Specific energy consumption (specific resistance) ``E_s = E_D / (m_T g s_T)``, B4.78.
+    """Specific energy consumption (specific resistance) ``E_s = E_D / (m_T g s_T)``, book Eq. 4.78.
 
     Dimensionless. ``distance_m`` is the distance covered ``s_T = n λ`` with stride
-    ``λ = s_0/DF`` (spec A11), or the arc length when turning.
+    ``λ = s_0/DF`` (docs/physics.md, "Energy and P_av of case 3.3.1"), or the arc length when
+    turning.
 
     Raises:
         ValueError: naming ``mass_kg``, ``distance_m`` or ``g`` if it is not positive and finite.
@@ -187,7 +192,7 @@ def specific_energy(energy_j: float, mass_kg: float, distance_m: float, g: float
 
 
 def specific_energy_from_speed(p_av_w: float, mass_kg: float, speed_mps: float, g: float = G) -> float:
-    """Velocity form of B4.78, ``E_s = P_av / (m_T g v_t1)`` (secondary report, spec A11).
+    """Velocity form of Eq. 4.78, ``E_s = P_av / (m_T g v_t1)`` (secondary report).
 
     Agrees with :func:`specific_energy` only at constant speed.
 
@@ -207,7 +212,7 @@ def _check_positive(**values: float) -> None:
 
 @dataclass(frozen=True, eq=False)
 class EnergySummary:
-    """Energy figures of one run (spec §9, §11.3).
+    """Energy figures of one run (book §4.1.7; the measures of the parametric studies of §4.2.2).
 
     Attributes:
         P_av_W: average power, sample mean of the total power (W).
@@ -245,7 +250,7 @@ def summarise_energy(
         mass: total robot mass ``m_T`` (kg).
         distance: distance covered ``s_T`` (m).
         cycle_ends: end times of the gait cycles (s); ``None`` for none.
-        rule: how negative joint power counts (default ``"absolute"``, spec A10).
+        rule: how negative joint power counts (default ``"absolute"``, see :data:`RegenerationRule`).
         g: gravitational acceleration (m/s²).
 
     Raises:

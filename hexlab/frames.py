@@ -1,6 +1,6 @@
 """Rotations of the book: elementary matrices, Bryant angles (A.23–A.28), quaternions.
 
-Convention (spec kinematics §0, §2.2): ``A^{XY}`` maps components in frame Y to components in
+Convention (book App. A.3): ``A^{XY}`` maps components in frame Y to components in
 frame X. The Bryant (Cardan x–y′–z″) angles ``η = (α, β, θ)`` give
 ``A^{GL0} = Rx(α)·Ry(β)·Rz(θ)``; the same pattern gives ``A^{G0G}`` from the terrain angles η_G.
 All angles are in radians. Functions broadcast over leading axes: ``bryant`` of arrays of shape
@@ -46,7 +46,8 @@ def bryant_rates_matrix(eta: ArrayLike) -> FloatArray:
 
     Columns are the axes of the three elementary rotations in the outer frame:
     ``x``, ``Rx(α)·y``, ``Rx(α)Ry(β)·z``. The book's Eq. 3.53 gives the body-frame (L0)
-    components ``K0·η̇ = Aᵀ·E·η̇`` of the same vector (spec §5.2(e)).
+    components ``K0·η̇ = Aᵀ·E·η̇`` of the same vector (docs/physics.md,
+    "Angular velocity of the trunk").
     """
     eta = np.asarray(eta, dtype=float)
     a, b = eta[..., 0], eta[..., 1]

@@ -1,7 +1,7 @@
 """Periodic wave gaits of six legs for any duty factor in [1/2, 1), and the cycle clock.
 
-Phase (spec kinematics §3.3): a cycle is split into equal-time divisions; leg i lifts off at the
-cycle phase ``φ_i`` and swings for ``1 − DF`` of the cycle. The book's tables for DF = 1/2, 2/3
+Phase (book Fig. 3.7, Table A.2, §3.2.6): a cycle is split into equal-time divisions; leg i
+lifts off at the cycle phase ``φ_i`` and swings for ``1 − DF`` of the cycle. The book's tables for DF = 1/2, 2/3
 and 3/4 are all reproduced by one rule: ``φ_1, φ_3, φ_5 = frac(DF), frac(2·DF), frac(3·DF)`` for
 the left legs front to rear, and each right leg half a cycle after its left partner. A swing
 window that would start before the run or end after it is dropped (the leg stays in support).

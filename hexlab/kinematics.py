@@ -1,6 +1,6 @@
 """Closed-form leg kinematics of the book's Z-Y-Y legs, vectorised over time steps and legs.
 
-Frames (spec kinematics §1.7, §2.3): leg vectors are in the body frame L0 measured from P0.
+Frames (book Eqs. 3.9–3.12, A.29): leg vectors are in the body frame L0 measured from P0.
 Joint i1 (coxa) turns about L0's z axis at the hip S_i by θ_i1; joints i2 (femur) and i3 (tibia)
 turn about the coxa's y axis ``Rz(θ_i1)·ŷ`` by β_i2 and β_i3. With the fixed hip angle γ = 0 and
 the coxa twist φ = 0 the link frames are
@@ -10,8 +10,9 @@ the coxa twist φ = 0 the link frames are
 and a right leg pointing down has β > 0, a left leg β < 0 (the book's ±16°, ±69°).
 
 Arrays: joint angles ``q`` are shaped ``(..., 6, 3)`` as ``[leg, (θ1, β2, β3)]`` in rad;
-positions ``(..., 6, 3)`` in m. The inverse kinematics is the atan2 form of spec §6.3 with the
-per-side branches; rates and accelerations come from the analytic leg Jacobian.
+positions ``(..., 6, 3)`` in m. The inverse kinematics is the book's Eqs. 3.29–3.31 in atan2
+form with per-side branches (docs/physics.md, "Inverse-kinematics branches"); rates and
+accelerations come from the analytic leg Jacobian.
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ def leg_jacobian(robot: Robot, q: ArrayLike) -> FloatArray:
 def inverse_kinematics(robot: Robot, feet_body: ArrayLike, times: ArrayLike | None = None) -> FloatArray:
     """Joint angles (..., 6, 3) that put each foot at ``feet_body`` (from P0, L0 components, m).
 
-    The closed form of spec §6.3: θ1 = atan2(k2, k1) − atan2(d, σ·k4); β̄3 = arccos k5;
+    Eqs. 3.29–3.31 in atan2 form: θ1 = atan2(k2, k1) − atan2(d, σ·k4); β̄3 = arccos k5;
     β̄2 = atan2(−k3, ρ) − atan2(l3 sin β̄3, l2 + l3 cos β̄3); β = σ·β̄. ``times`` (shape of the
     leading axes, s) only labels the error: an unreachable target raises
     :class:`UnreachableFootError` for the first step and leg that fails.

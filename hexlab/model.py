@@ -3,12 +3,13 @@
 The URDF is written from the parameters; the pinocchio model is parsed from that same URDF, so
 the closed-form kinematics, the URDF and the dynamics share one source of truth.
 
-Names (ARCHITECTURE.md): base link ``base`` with its origin at P0 and the axes of L0; revolute
-joints ``leg{i}_coxa`` (about z), ``leg{i}_femur`` and ``leg{i}_tibia`` (about y); a fixed link
-``leg{i}_foot`` at the tip P_i3. Link frames sit at their joints with the axes of the link frames
-of :mod:`hexlab.kinematics`; inertias are about each COM in those axes.
+Names (docs/physics.md, "Joint ranges and the robot files"): base link ``base`` with its origin
+at P0 and the axes of L0; revolute joints ``leg{i}_coxa`` (about z), ``leg{i}_femur`` and
+``leg{i}_tibia`` (about y); a fixed link ``leg{i}_foot`` at the tip P_i3. Link frames sit at their
+joints with the axes of the link frames of :mod:`hexlab.kinematics`; inertias are about each COM
+in those axes.
 
-Pinocchio state convention (free flyer, spec dynamics §4.3): ``q = [r_P0 (G0), quat(x, y, z, w)
+Pinocchio state convention (free flyer): ``q = [r_P0 (G0), quat(x, y, z, w)
 of A^{G0,L0}, 18 joint angles]``, ``v = [Aᵀ·ṙ_P0, Aᵀ·ω, q̇]`` (base twist in the body frame).
 """
 

@@ -1,7 +1,7 @@
 """The dynamics stage of a run: per step, RNEA → affine torques → QP → energy and stability.
 
 Input: a kinematic :class:`~hexlab.planner.MotionPlan` (world frame G0). Output: the dynamics
-columns of ARCHITECTURE.md (``f{i}_*``, ``tau{i}_*``, ``power_W``, ``dgsm``, ``zmp_x/_y``, …),
+columns of docs/columns.md (``f{i}_*``, ``tau{i}_*``, ``power_W``, ``dgsm``, ``zmp_x/_y``, …),
 the dynamics summary keys and the per-step diagnostics.
 """
 
@@ -39,7 +39,8 @@ from hexlab.stability import margins_over_time, polygon_margin, zmp_from_wrench
 
 FloatArray = NDArray[np.float64]
 IMPACT_SPEED_CAP = 1e-5
-"""Largest penetration rate (m/s) the superposed touchdown impact uses (spec §13 A6)."""
+"""Largest penetration rate (m/s) the superposed touchdown impact uses; the book gives none, and
+with C_max = 1e7 N·s/m a faster one gives tens of kN (docs/physics.md, "Contact moments and impact")."""
 
 
 def robot_model(robot: Robot) -> RobotModel:
@@ -361,7 +362,7 @@ def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
 def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, delta: FloatArray,
                        s_hat: FloatArray, world: FloatArray, forces: FloatArray, torques: FloatArray,
                        steps: list[AffineTorques]) -> NDArray[np.bool_]:
-    """Add the compliant touchdown impact (B4.21, B4.35) on top of the distribution; returns the
+    """Add the compliant touchdown impact (book Eqs. 4.21, 4.35) on top of the distribution; returns the
     touchdown samples (n,) it changed.
 
     At a touchdown sample the penetration is p and its rate the descent speed of the last swing

@@ -109,7 +109,7 @@ class PlanningError(ValueError):
 
 
 def cycle_clock(scenario: Scenario) -> CycleClock:
-    """Cycle end times of spec §5.3 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
+    """Cycle end times of book Eqs. 3.102–3.105 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
     stride = scenario.gait.stroke / scenario.gait.duty_factor
     period = stride / scenario.motion.speed
     n = scenario.gait.cycles
@@ -146,7 +146,7 @@ class TrunkPlan:
         self.turn_sign = 1.0 if m.turn_direction == "left" else -1.0
         self.radius = m.turn_radius
         self.centre = self.start + self.radius * (heading @ np.array([-self.turn_sign, 0.0]))
-        # Per-cycle pulses of ż, α̇0, β̇0 peaking at mid-cycle with alternating signs (spec §5.2 b).
+        # Per-cycle pulses of ż, α̇0, β̇0 (book Eqs. 3.45–3.50) peaking at mid-cycle with alternating signs.
         self.pulses = [StepSum() for _ in range(3)]
         for k, (a, b) in enumerate(zip(clock.starts, clock.ends)):
             sign = 1.0 if k % 2 == 0 else -1.0
@@ -444,7 +444,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
     stride = g.stroke / g.duty_factor
     swing_length = stride if g.foothold_rule == "stride" else g.stroke
     if fixed_swing:
-        if g.foothold_rule == "stride":  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t0
+        if g.foothold_rule == "stride":  # s0·(1/2 − e) ahead of neutral, e = support elapsed at t0
             elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
             lead = g.stroke * (0.5 - elapsed)
         else:  # stroke: every foot falls behind by S − s0 per swing; centre that drift on neutral
@@ -492,7 +492,7 @@ def _slip_offset(time: float, start: float, end: float, speed: float, angle: flo
 
 def _slip_profile(start: float, end: float, speed: float, frac: float, angle: float,
                   times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Displacement, velocity and acceleration (n, 3) of the book's slip (§5.7) over one support."""
+    """Displacement, velocity and acceleration (n, 3) of the book's slip (§3.2.5.3) over one support."""
     direction = np.array([math.cos(angle), math.sin(angle), 0.0])
     if speed == 0.0 or end - start <= 1e-9:
         zero = np.zeros((len(times), 3))
@@ -514,7 +514,7 @@ def _fill_support(out: _FootPath, t: FloatArray, hold: FloatArray, start: float,
 
 def _fill_swing(out: _FootPath, t: FloatArray, terrain: Terrain | None, lift: FloatArray, land: FloatArray,
                 t0: float, t1: float, apex: float, kappa: float) -> bool:
-    """Write the swing path (spec §5.5) and return True if it had to lift before moving.
+    """Write the swing path (book App. A.4) and return True if it had to lift before moving.
 
     The progression along the chord is one STEP over the whole swing and the height a
     rise–hold–descend profile (A.48–A.56). If that path would cut the ground (a stair edge near

@@ -1,6 +1,6 @@
 """The six-legged robot of the book (Tables 3.1, 3.3, 3.4, 4.1) and robots derived from it.
 
-Frames and conventions (spec kinematics §0–§1, dynamics §1):
+Frames and conventions (book §3.1.1, §3.2.1):
 
 * ``L0`` is the body frame at the trunk point P0: +Y forward, +X to the robot's right, +Z up.
 * Legs: 1 front-left, 2 front-right, 3 middle-left, 4 middle-right, 5 rear-left, 6 rear-right.
@@ -8,7 +8,8 @@ Frames and conventions (spec kinematics §0–§1, dynamics §1):
   legs are mirrored in x only.
 * Link vectors and COM offsets are stored for a right leg (σ = +1) in the link's own frame, after
   its joint rotation; a left leg negates their x components (Table 3.3, Table 3.4).
-* Link COM offsets are measured from the link's **distal** point P_ij (spec §1.6, §10 item 11).
+* Link COM offsets are measured from the link's **distal** point P_ij (book Eqs. 3.127–3.129;
+  docs/physics.md, "Link COM reference point (Table 3.4)").
 * Inertias are about each body's own COM in its body frame, as the book tabulates them:
   ``(Jxx, Jyy, Jzz, Jxy, Jyz, Jzx)`` with the products ``+∫xy dm`` etc.; the tensor is
   ``[[Jxx, −Jxy, −Jzx], [−Jxy, Jyy, −Jyz], [−Jzx, −Jyz, Jzz]]`` (A.137).
@@ -262,14 +263,14 @@ JOINT_RANGES_DEG: dict[str, tuple[float, float]] = {"coxa": (-75.0, 75.0), "femu
                                                     "tibia": (0.0, 150.0)}
 """Joint ranges (deg) of every leg, femur and tibia in the side-normalised sense σβ (σ = +1 on the
 right, −1 on the left). The book gives none ("limited by the geometrical structure of the robot",
-§3.2): coxa ±75° keeps the legs clear of each other and holds every crab posture (θc ≥ 20° needs
+chapter 3): coxa ±75° keeps the legs clear of each other and holds every crab posture (θc ≥ 20° needs
 |θ_i1| ≤ 70°); the femur turns from straight down to straight up; the knee folds from straight
 (0°) to 150° (beyond, the tibia would lie along the femur). The speed limit
 ``Robot.joint_speed_limit`` (15 rad/s) is above the fastest joint of every preset (13.3 rad/s,
 stairs) and only documents the robot; hexlab warns where a plan exceeds any of these."""
 
 GRAVITY = 9.81
-"""g in m/s² (dynamics spec B2: 65.73 N / 6.700 kg)."""
+"""g in m/s²; the book does not state g (its weight of 65.7 N for 6.700 kg fits 9.81)."""
 
 
 def inertia_tensor(j: Inertia6) -> NDArray[np.float64]:

@@ -212,7 +212,7 @@ class DynamicsSection(Section):
 
     friction_frame: Literal["terrain", "G0"] = Field("terrain", description="friction on the terrain normal, or on G0's Z (book-compatible)")
     friction_model: Literal["pyramid4", "pyramid8", "cone"] = Field(
-        "pyramid4", description="pyramid4: the book's inscribed four-sided pyramid (B4.54–4.58); pyramid8: eight "
+        "pyramid4", description="pyramid4: the book's inscribed four-sided pyramid (Eqs. 4.54–4.58); pyramid8: eight "
         "sides, closer to the cone; cone: the exact Coulomb cone |F_t| ≤ μ F_n (second-order cone, Clarabel)")
     impact: Literal["off", "superpose"] = Field("off", description="add the compliant touchdown impact force (book Eqs. 4.21, 4.35) on top of the distribution")
     regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts: absolute |τq̇|, positive only, or signed")
@@ -266,7 +266,7 @@ class Scenario(BaseModel):
 
     @property
     def duration(self) -> float:
-        """Total time t3 − t0 = n·S/v + Δt of the motion (s) (spec §5.3 with v_t0 = 0)."""
+        """Total time t3 − t0 = n·S/v + Δt of the motion (s) (book Eq. 3.92 with v_t0 = 0)."""
         stride = self.gait.stroke / self.gait.duty_factor
         return self.gait.cycles * stride / self.motion.speed + self.motion.ramp_time
 

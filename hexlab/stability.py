@@ -1,12 +1,13 @@
-"""Static and dynamic stability margins of the support polygon (spec dynamics §10, §13 C3–C5).
+"""Static and dynamic stability margins of the support polygon (book §4.1.8).
 
 Every input is in the world frame ``G0`` (Z up, gravity ``(0, 0, -g)``), SI units. The functions
 work on one time step (a handful of stance feet) with plain numpy; call them once per step.
 
 Support polygon
     The convex hull of the stance feet projected on the G0 XY plane, vertices ordered
-    **counter-clockwise seen from +Z** (spec C3). Edge ``k`` joins vertex ``k`` to vertex
-    ``k+1`` (cyclically) and has the unit direction ``ê_k`` taken between the two feet in 3D.
+    **counter-clockwise seen from +Z** (the book's Fig. 4.6 orients its edge the other way; see
+    docs/physics.md, "Stability"). Edge ``k`` joins vertex ``k`` to vertex ``k+1`` (cyclically)
+    and has the unit direction ``ê_k`` taken between the two feet in 3D.
     With this orientation the polygon interior lies to the left of ``ê_k`` and a positive
     (right-handed) rotation about ``ê_k`` tips the robot *outward* across edge ``k``.
 
@@ -19,8 +20,9 @@ Sign conventions (all margins)
 
 * :func:`ssm` / :func:`polygon_margin`: signed horizontal distance (m) from a ground point to
   each edge *line* (positive on the interior side).
-* :func:`nesm`: energy-stability height ``h_l`` (m) of spec §10.2 (see the function for the sign).
-* :func:`dgsm`: dynamic gait stability measure (kg·m²/s) of spec §10.3.
+* :func:`nesm`: energy-stability height ``h_l`` (m) of book Eqs. 4.79–4.92 (see the function for
+  the sign).
+* :func:`dgsm`: dynamic gait stability measure (kg·m²/s) of book Eqs. 4.93–4.115.
 * :func:`zmp`, :func:`zmp_from_wrench`: the zero-moment point, to be fed to :func:`polygon_margin`.
 """
 
@@ -35,7 +37,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 G: float = 9.81
-"""Default gravitational acceleration (m/s²), spec §13 B2."""
+"""Default gravitational acceleration (m/s²); the book does not state g."""
 
 _EZ = np.array([0.0, 0.0, 1.0])
 _REL_TOL = 1e-12  # relative tolerance of the hull's collinearity / duplicate tests
@@ -244,7 +246,7 @@ def polygon_margin(point_xy: ArrayLike, feet: ArrayLike, polygon: ArrayLike | No
 
 
 def ssm(com: ArrayLike, feet: ArrayLike, polygon: ArrayLike | None = None) -> Margin:
-    """Static stability margin (McGhee & Frank; spec §10.1), in metres.
+    """Static stability margin (McGhee & Frank; book §4.1.8), in metres.
 
     Signed horizontal distance from the vertical projection of the COM to the support-polygon
     edges: ``min_l`` of the distance to edge line ``l``, negative outside. See
@@ -275,14 +277,14 @@ def _nesm_edges(
 
 
 def nesm(com: ArrayLike, feet: ArrayLike, polygon: ArrayLike | None = None) -> Margin:
-    """Normalised energy stability margin ``S_NESM = min_l h_l`` (m), spec §10.2 and §13 C5.
+    """Normalised energy stability margin ``S_NESM = min_l h_l`` (m), book Eq. 4.92.
 
     For CCW edge ``l`` from ``P_a`` to ``P_b`` (3D foot positions):
     ``ê = (P_b - P_a)/|P_b - P_a|``, ``r = (com - P_a) - ((com - P_a)·ê) ê`` (the COM lever
     orthogonal to the edge), ``cos Ψ_l = sqrt(1 - (ê·ẑ)²)`` (edge inclination), and the height
     barrier ``b_l = |r| cos Ψ_l - ẑ·r`` ≥ 0: how far the COM rises when the robot rotates
     rigidly about the edge until the COM is straight over it (= ``|r|(1 - cos Θ_l) cos Ψ_l``
-    of B4.82). The ESM is ``m_T g`` times this.
+    of Eq. 4.82). The ESM is ``m_T g`` times this.
 
     Sign (the book only says "negative outside"): ``h_l = +b_l`` when the COM's vertical
     projection is on the interior side of edge ``l``'s line, ``h_l = -b_l`` when it is outside,
@@ -322,23 +324,24 @@ def dgsm(
     g: float = G,
     polygon: ArrayLike | None = None,
 ) -> Margin:
-    """Dynamic gait stability measure (Koo & Yoon; spec §10.3), in kg·m²/s.
+    """Dynamic gait stability measure (Koo & Yoon; book §4.1.8.2), in kg·m²/s.
 
     Per CCW edge ``l`` (start foot ``P_a``, unit direction ``ê_l``):
 
-    * ``H_Pa = H_O - r_Pa × L``: angular momentum about the foot ``P_a`` (B4.107);
-    * ``H_l = H_Pa · ê_l`` (B4.108). **Sign:** with CCW edges, a positive rotation about ``ê_l``
+    * ``H_Pa = H_O - r_Pa × L``: angular momentum about the foot ``P_a`` (Eq. 4.107);
+    * ``H_l = H_Pa · ê_l`` (Eq. 4.108). **Sign:** with CCW edges, a positive rotation about ``ê_l``
       tips the robot outward across edge ``l``, so ``H_l > 0`` means momentum *toward* toppling
       over that edge (e.g. the COM moving outward across it); no extra sign is applied;
     * ``H_ref,l = sgn(h_l) · m_T · sqrt(2 g |h_l|) · |r_{Cm/l}|`` with ``h_l`` the signed NESM
       height of :func:`nesm`: the momentum whose kinetic energy just lifts the COM over the edge
-      (B4.109–4.113). For ``h_l ≥ 0`` this is the spec's ``m_T v_ref |r_{Cm/l}|``. For
-      ``h_l < 0`` (COM already past the edge) it is negative: this is the spec's own rule that
-      ``ê_ref`` has a positive Z component, which flips ``ê_ref`` once the COM has crossed
+      (Eqs. 4.109–4.113). For ``h_l ≥ 0`` this is the book's ``(r_{Cm/l} × m_T v_ref ê_ref)·ê_l``
+      ``= m_T v_ref |r_{Cm/l}|``. For ``h_l < 0`` (COM already past the edge) it is negative:
+      this is the book's own rule (Eqs. 4.110–4.112) that ``ê_ref`` has a positive Z component,
+      which flips ``ê_ref`` once the COM has crossed
       the edge. It makes ``S_l`` continuous through the crossing and negative outside unless
       the robot moves back inward with more than the momentum needed to climb back over the
       edge (the same energy balance mirrored).
-    * ``S_l = H_ref,l - H_l`` (B4.114); ``DGSM = min_l S_l`` (B4.115).
+    * ``S_l = H_ref,l - H_l`` (Eq. 4.114); ``DGSM = min_l S_l`` (Eq. 4.115).
 
     Args:
         com: system centre of mass ``r_Cm`` in G0, shape ``(3,)`` (m).

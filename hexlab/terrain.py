@@ -1,17 +1,17 @@
-"""Terrain models: height fields ``z = h(x, y)`` in the terrain frame G (spec kinematics §4).
+"""Terrain models: height fields ``z = h(x, y)`` in the terrain frame G (book §3.2.4).
 
 Frames: G shares its origin with the world frame G0 and is rotated by the Bryant angles
 ``η_G = (α_G, β_G, θ_G)`` (slope about X, bank about Y, heading about Z, rad), so that
 ``A^{G0G} = bryant(α_G, β_G, θ_G)`` maps G components to G0 components. Robot forward is +Y,
 right is +X, up is +Z. Every terrain is a height field in G plus that orientation: a sloping or
-banked plane (spec §4.1) is :class:`FlatTerrain` with ``η_G ≠ 0``, and a staircase on a slope
+banked plane (book §3.2.4) is :class:`FlatTerrain` with ``η_G ≠ 0``, and a staircase on a slope
 is a :class:`Staircase` with ``η_G ≠ 0``.
 
 Units are SI throughout: lengths in m, angles in rad; the friction coefficient μ is
 dimensionless. All point queries are vectorised: ``x`` and ``y`` may be any broadcastable
 arrays, and results have their broadcast shape.
 
-The planner uses the interface of spec §4.3 (Method II): :meth:`Terrain.height` for support
+The planner uses the book's Method II (§3.2.4): :meth:`Terrain.height` for support
 heights, :meth:`Terrain.max_height_on_segment` for the swing clearance ``H``.
 """
 
@@ -230,14 +230,14 @@ class FlatTerrain(Terrain):
 
 @dataclass(frozen=True)
 class Staircase(Terrain):
-    """Straight stairs along +Y of G, with edges parallel to X (spec §4.4).
+    """Straight stairs along +Y of G, with edges parallel to X (book §3.2.4).
 
     ``h = 0`` for ``y < start``. The k-th riser (``k = 0, 1, …``) stands at
     ``y_k = start + k·tread``; after it the tread is ``(k + 1)·rise`` higher (``direction="up"``)
     or lower (``"down"``) than the ground before ``start``. After ``n_steps`` risers the last
     level continues as a landing; ``n_steps=None`` means endless stairs. So the first step
-    begins at ``start`` itself (the spec's ``h_s·floor((y − y0)/b_s)`` with ``y0 = start −
-    tread``).
+    begins at ``start`` itself (``h_s·floor((y − y0)/b_s)`` for rise ``h_s`` and tread ``b_s``,
+    with ``y0 = start − tread``).
 
     On an edge (``y`` exactly at a riser, within 1e-9 tread) the height is that of the
     **upper** of the two adjacent levels: the top of the riser. Up-stairs thus follow
@@ -398,7 +398,7 @@ class RoughTerrain(Terrain):
 
 @dataclass(frozen=True, eq=False)
 class HeightMapTerrain(Terrain):
-    """A gridded height map in G with bilinear interpolation (spec §4.3, Method II).
+    """A gridded height map in G with bilinear interpolation (the book's Method II, §3.2.4).
 
     ``z[i, j]`` is the height (m) at ``(x[j], y[i])``. Inside each cell the height is bilinear;
     outside the grid the query point is clamped onto it (edge values continue). The gradient

@@ -1,4 +1,4 @@
-"""Tests of the foot–ground contact model (spec dynamics §5, App. A.10, Appendix tests 3–5)."""
+"""Tests of the foot–ground contact model (book §4.1.3, App. A.10)."""
 
 from __future__ import annotations
 
@@ -70,14 +70,14 @@ def test_params_validation_names_field_value_and_limit(changes: dict, pattern: s
 
 
 # --------------------------------------------------------------------------------------------
-# Normal force (B4.21–4.24) and μ(v) (B4.62–4.65)
+# Normal force (book Eqs. 4.21–4.24) and μ(v) (Eqs. 4.62–4.65)
 # --------------------------------------------------------------------------------------------
 
 
 def test_normal_force_reference_values() -> None:
     p = P.penetration
     assert impact_normal_force(p, 0.0, P) == pytest.approx(0.010, rel=1e-12)
-    # Damping dominates: 1 mm/s at full damping depth adds C_max · 1e-3 = 1e4 N (§13 A6).
+    # Damping dominates: 1 mm/s at full damping depth adds C_max · 1e-3 = 1e4 N.
     assert impact_normal_force(p, 1e-3, P) - impact_normal_force(p, 0.0, P) == pytest.approx(1e4)
     # No contact above the terrain, no adhesion while separating fast.
     assert np.all(impact_normal_force([-1e-3, 0.0], [5.0, 5.0], P) == 0.0)
@@ -159,7 +159,7 @@ def quadrature_face(delta: float, p: float) -> tuple[float, float]:
 
 
 def quadrature_book_slices(delta: float, p: float) -> tuple[float, float]:
-    """V = tan δ ∫_0^Y r_a² dy and h_c = sin δ I3/(3 I2) (BA.190–A.205), valid for r_b >= 0."""
+    """V = tan δ ∫_0^Y r_a² dy and h_c = sin δ I3/(3 I2) (Eqs. A.190–A.205), valid for r_b >= 0."""
     r_b = R - p / np.sin(delta)
     y_max = np.sqrt(R * R - r_b * r_b)
     r_a = lambda y: np.sqrt(R * R - y * y) - r_b
@@ -190,7 +190,7 @@ def test_closed_form_matches_quadrature(delta_deg: float, p: float) -> None:
 
 
 def test_section_coordinates_consistent() -> None:
-    """χ and w from the explicit section points D and P'_i3 of §5.3; BA.216 and BA.218 hold."""
+    """χ and w from the explicit section points D and P'_i3 (App. A.10); A.216 and A.218 hold."""
     for delta_deg, p in [(12.18, 1e-5), (45.0, 1e-3), (75.0, 2e-4)]:
         dl = np.radians(delta_deg)
         g = footpad_geometry(dl, P, depth=p)
@@ -200,11 +200,11 @@ def test_section_coordinates_consistent() -> None:
         line = point_p - point_d
         assert np.linalg.norm(line) == pytest.approx(g.w, rel=1e-12)
         np.testing.assert_allclose(line / g.w, [-np.sin(g.chi), np.cos(g.chi)], atol=1e-12)
-        cos_chi = (g.h_c + (R - g.r_b - g.r_e) * s) / g.w  # BA.216 as printed
+        cos_chi = (g.h_c + (R - g.r_b - g.r_e) * s) / g.w  # Eq. A.216 as printed
         assert np.cos(g.chi) == pytest.approx(cos_chi, rel=1e-10)
         assert (p - g.w * np.cos(g.chi)) / c == pytest.approx(g.h_c / c, rel=1e-9)  # HD
         hypot_w = np.sqrt(g.h_c**2 + (g.a - g.r_e) ** 2 + 2 * g.h_c * (g.a - g.r_e) * s)
-        assert g.w == pytest.approx(hypot_w, rel=1e-12)  # BA.213-A.215
+        assert g.w == pytest.approx(hypot_w, rel=1e-12)  # Eqs. A.213-A.215
         np.testing.assert_allclose(g.arm, point_p - [g.a * c, -p], rtol=1e-12)
 
 
@@ -256,7 +256,7 @@ def test_full_face_case() -> None:
 
 
 def test_pad_tilt_matches_book_formula_in_vertical_leg_plane() -> None:
-    """δ = π/2 - (β2 + β3 - ψ) (BA.186) for β2 + β3 = 85°, ψ = 7.18° in any vertical plane."""
+    """δ = π/2 - (β2 + β3 - ψ) (Eq. A.186) for β2 + β3 = 85°, ψ = 7.18° in any vertical plane."""
     elevation = np.radians(85.0 - 7.18)
     for azimuth in np.radians([0.0, 35.0, 200.0]):
         horizontal = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
@@ -444,7 +444,7 @@ def test_friction_pyramid_flat_and_tilted() -> None:
 
 
 def test_pyramid_rejects_30_degree_bank_load() -> None:
-    """Weight on a 30° bank seen in the terrain frame needs tan 30° > μ_s: outside (§13 A8)."""
+    """Weight on a 30° bank seen in the terrain frame needs tan 30° > μ_s: outside the pyramid."""
     a_g0g = rot_y(np.radians(30.0))
     weight_g = a_g0g.T @ [0.0, 0.0, 65.7 / 6]
     assert required_friction(weight_g, Z) == pytest.approx(np.tan(np.radians(30.0)))

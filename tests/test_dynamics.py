@@ -203,7 +203,8 @@ def test_chapter4_trends_hold_on_small_sweeps() -> None:
 
 
 def test_fast_slip_uses_sliding_friction_or_says_why_not() -> None:
-    """Feet slipping faster than v_s get F_t = −|μ(v)|F_n along the slip (spec §13 A5)."""
+    """Feet slipping faster than v_s get F_t = −|μ(v)|F_n along the slip (docs/physics.md, "QP
+    details")."""
     slow = simulate(presets.load("tripod-flat").with_overrides({"slip.speed": 0.005, "gait.cycles": 1}))
     assert slow.summary["feasible"] is True  # below v_s = 0.01 m/s the static pyramid applies
     fast = simulate(presets.load("tripod-flat").with_overrides({"slip.speed": 0.015, "gait.cycles": 1}))
@@ -222,7 +223,8 @@ def test_fast_slip_uses_sliding_friction_or_says_why_not() -> None:
 
 
 def test_superposed_touchdown_impact_spikes_only_the_landing_leg() -> None:
-    """Spec §13 A6 'superpose': F = F̄_QP + mF at touchdown samples, on the landing foot alone."""
+    """Impact 'superpose' (docs/physics.md, "Contact moments and impact"): F = F̄_QP + mF at touchdown
+    samples, on the landing foot alone."""
     scenario = presets.load("tripod-flat").with_overrides({"gait.cycles": 1})
     off = simulate(scenario)
     on = simulate(scenario.with_overrides({"dynamics.impact": "superpose"}))

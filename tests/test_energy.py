@@ -1,4 +1,4 @@
-"""Joint power and energy (spec dynamics §9, §13 A4, A10, A11)."""
+"""Joint power and energy (book §4.1.7)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ CLOCK = CycleClock(ends=np.array([2.4, 4.4, 6.8]))
 
 
 def test_book_tables_of_lift_off_divisions() -> None:
-    # Table A.2 / spec §3.3: m2 in sixths of a cycle, legs 1..6 (DF 2/3 leg 4: −1 ≡ 5)
+    # Table A.2: m2 in sixths of a cycle, legs 1..6 (DF 2/3 leg 4: −1 ≡ 5)
     np.testing.assert_allclose(wave_phases(0.5) * 6, [3, 0, 0, 3, 3, 0])
     np.testing.assert_allclose(wave_phases(2 / 3) * 6, [4, 1, 2, 5, 0, 3])
     np.testing.assert_allclose(wave_phases(0.75) * 6, [4.5, 1.5, 3, 0, 1.5, 4.5])
@@ -28,7 +28,7 @@ def test_tripods_alternate() -> None:
 
 
 def test_book_support_sets_for_three_quarters() -> None:
-    """Spec §11.2: within a cycle the supports are 1-2-3-5-6, 1-3-4-6, 1-2-4-5-6, 2-3-4-5."""
+    """Book §4.2.1.2 (DF 3/4): within a cycle the supports are 1-2-3-5-6, 1-3-4-6, 1-2-4-5-6, 2-3-4-5."""
     gait = Gait.wave(0.75, CLOCK)
     mids = CLOCK.time(np.array([0.75, 2.25, 3.75, 5.25]) / 6.0 + 1.0)  # middle of each quarter, cycle 2
     sets = [tuple(np.flatnonzero(s) + 1) for s in gait.in_support(mids)]

@@ -1,4 +1,4 @@
-"""Closed-form leg kinematics: IK∘FK, the spec's test vector, rates and accelerations, errors."""
+"""Closed-form leg kinematics: IK∘FK, case 3.3.1's initial posture, rates and accelerations, errors."""
 
 from __future__ import annotations
 
@@ -42,7 +42,8 @@ def test_ik_inverts_fk_on_random_poses(robot: Robot) -> None:
 
 
 def test_spec_test_vector(robot: Robot) -> None:
-    """Spec §6.3: P0 = (0, 450, 150) mm, η0 = (−1°, 2°, 0), leg 2 at (20°, 16°, 69°)."""
+    """Case 3.3.1's start: P0 = (0, 450, 150) mm, η0 = (−1°, 2°, 0), leg 2 at (20°, 16°, 69°); k, k4, k5
+    of the book's IK (Eqs. 3.29–3.40)."""
     q = np.tile(np.array([20.0, 16.0, 69.0]) * DEG, (6, 1))
     q[:, 1:] *= SIDE_SIGN[:, None]
     rot = bryant(-1 * DEG, 2 * DEG, 0.0)
@@ -56,7 +57,7 @@ def test_spec_test_vector(robot: Robot) -> None:
     assert k5 == pytest.approx(0.3584, abs=1e-4)
     q_back = inverse_kinematics(robot, feet_in_body(base, rot, feet_world))
     np.testing.assert_allclose(q_back / DEG, q / DEG, atol=1e-9)
-    # spec §2.3 test vectors for a left leg: leg 1 at (+20°, −16°, −69°)
+    # the forward kinematics (A.29) of a left leg: leg 1 at (+20°, −16°, −69°)
     np.testing.assert_allclose((foot_positions(robot, q)[0] - robot.hip_array[0]) * 1e3,
                                [-198.51, -65.87, -132.70], atol=0.01)
 

@@ -39,8 +39,8 @@ def test_book_distances_are_n_strides(plans: dict[str, MotionPlan]) -> None:
 def test_book_332_leg3_ranges(plans: dict[str, MotionPlan]) -> None:
     """Book Fig. 3.17: β32 ∈ (−22.5°, −7.5°) and β33 ∈ (−87.5°, −45°) for leg 3.
 
-    The preset uses the book's printed crab rule (each swing one body stroke s0); spec §9.2 asks
-    for about ±5° on the range ends. The no-drift stride rule gives a β33 span of only ≈ 31°
+    The preset uses the book's printed crab rule (each swing one body stroke s0); the range ends
+    are held to ±5°. The no-drift stride rule gives a β33 span of only ≈ 31°
     against the book's 42.5° (docs/physics.md, "Book case 3.3.2 joint ranges").
     """
     q = plans["book-3.3.2"].q[:, 2] / DEG
@@ -71,7 +71,8 @@ def test_book_crab_rule_swings_one_stroke_and_the_feet_fall_behind(plans: dict[s
 
 def test_book_stride_rule_reproduces_the_initial_coxa_angles(plans: dict[str, MotionPlan]) -> None:
     """Case 3.3.1 lists θ_i1 = ±20° at t = 0; with the book's foothold rule (each foot s0(1/2 − e)
-    ahead of neutral by its phase, spec §6.5) the IK gives (−20, −20, +20, +20, −20, −20)°."""
+    ahead of neutral by its phase; docs/physics.md, "Footholds") the IK gives
+    (−20, −20, +20, +20, −20, −20)°."""
     theta = plans["book-3.3.1"].q[0, :, 0] / DEG
     np.testing.assert_allclose(theta, [-20, -20, 20, 20, -20, -20], atol=1.0)
     np.testing.assert_allclose(plans["book-3.3.2"].q[0, :, 0] / DEG, 20.0, atol=1e-6)  # 90° − θc, all legs
@@ -139,7 +140,7 @@ def test_analytic_rates_match_finite_differences_of_the_plan() -> None:
     q = motion.q
     fd = (q[2:] - q[:-2]) / (2 * h)
     fdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / h**2
-    # q̈ jumps where a STEP starts or ends (spec §5.1); a central difference straddling such an
+    # q̈ jumps where a STEP starts or ends (book Eqs. 3.41–3.43); a central difference straddling such an
     # instant is off by O(h·jump), so compare on the samples whose neighbourhood is smooth
     jump = np.abs(np.diff(motion.qdd, axis=0)).max(axis=(1, 2))
     ok = (jump[1:] < 3.0) & (jump[:-1] < 3.0)

@@ -23,7 +23,7 @@ def test_masses_match_the_book() -> None:
 def test_combined_trunk_payload_com_and_inertia(robot: Robot) -> None:
     # Eq. 3.134 by hand: (0.650·(0, 16, 74) + 4.244·(0, 72.5, 64.5)) / 4.894 mm
     np.testing.assert_allclose(robot.body_com * 1e3, [0.0, 65.00, 65.76], atol=5e-3)
-    # Spec dynamics §1.4, parallel-axis theorem, 1e-6 kg m²
+    # Table 4.1 combined by the parallel-axis theorem (A.149 with its typo fixed), 1e-6 kg m²
     expected = np.array([[27027.3, 0, 0], [0, 6000.3, 302.5], [0, 302.5, 29519.8]])
     np.testing.assert_allclose(robot.body_inertia * 1e6, expected, atol=0.1)
 

@@ -1,4 +1,4 @@
-"""Stability margins (spec dynamics §10, §13 C3/C5, Appendix test 9)."""
+"""Stability margins (book §4.1.8)."""
 
 from __future__ import annotations
 
@@ -258,7 +258,8 @@ def test_nonfinite_com_or_bad_mass_is_minus_inf() -> None:
 
 
 def _ref_momentum_spec(com: np.ndarray, pa: np.ndarray, pb: np.ndarray, h: float, m: float) -> float:
-    """H_ref per the spec's construction: e_ref = +-n/|n| with positive Z, n = r_PaCm x r_PbCm."""
+    """H_ref per the book's construction (Eqs. 4.109–4.113): e_ref = +-n/|n| with positive Z,
+    n = r_PaCm x r_PbCm."""
     e = (pb - pa) / np.linalg.norm(pb - pa)
     w = com - pa
     r = w - np.dot(w, e) * e

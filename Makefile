@@ -11,7 +11,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 LAB_PORT ?= 8080
 
-.PHONY: lab test bench browser lock clean uv
+.PHONY: lab test bench browser lint lock clean uv
 
 uv:
 	@$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet --disable-pip-version-check uv
@@ -30,8 +30,13 @@ $(VENV)/.synced-dev: pyproject.toml uv.lock | uv
 lab: $(VENV)/.synced-runtime
 	$(VENV)/bin/hexlab serve --host $(HOST) --port $(PORT) --lab-port $(LAB_PORT)
 
-test: $(VENV)/.synced-dev browser
+test: $(VENV)/.synced-dev browser lint
 	$(VENV)/bin/python -m pytest
+
+# ruff (lint) and mypy (types, pydantic's plugin), configured in pyproject.toml
+lint: $(VENV)/.synced-dev
+	$(VENV)/bin/ruff check hexlab
+	$(VENV)/bin/mypy
 
 bench: $(VENV)/.synced-dev
 	$(VENV)/bin/python -m bench

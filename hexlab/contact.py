@@ -64,7 +64,8 @@ class ContactParams:
 
     Raises:
         ValueError: naming the field, its value and the violated limit, unless
-            ``K, e, p, d > 0``, ``c_max >= 0``, ``0 < mu_d < mu_s <= 2 (rubber on rough ground can exceed 1)`` and ``0 < v_s < v_d``.
+            ``K, e, p, d > 0``, ``c_max >= 0``, ``0 < mu_d < mu_s <= 2 (rubber on rough ground can exceed 1)``
+            and ``0 < v_s < v_d``.
     """
 
     stiffness: float = 1.0e9

@@ -110,7 +110,8 @@ class Violation:
             return f"torque: leg {self.leg} {self.joint} needs {self.value:+.2f} N·m, limit ±{limit:g}"
         if self.kind == "slip":
             return f"slip: leg {self.leg} misses its sliding friction μ(v)·F_n by {self.size:.3g} N"
-        return f"friction: leg {self.leg} outside its friction {'cone' if self.kind == 'cone' else 'pyramid'} by {self.size:.3g} N"
+        shape = "cone" if self.kind == "cone" else "pyramid"
+        return f"friction: leg {self.leg} outside its friction {shape} by {self.size:.3g} N"
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ P_i3 holding the foot's contact sphere (geom ``leg{i}_foot``) and a site of that
 the book's (Table 4.1, mirrored for the left legs) about each COM, written as ``fullinertia`` in
 the link frames, exactly as the URDF writes them.
 
-Each joint carries the URDF's range (:meth:`~hexlab.robot.Robot.joint_limits`), the rotor ``armature`` and the actuator torque limit
+Each joint carries the URDF's range (:meth:`~hexlab.robot.Robot.joint_limits`), the rotor ``armature``
+and the actuator torque limit
 as ``actuatorfrcrange`` (the clamp on the sum of its actuators). Two actuators drive each joint:
 a position servo ``leg{i}_{joint}_servo`` (ctrl: target angle q_ref, rad; force
 kp·(q_ref − q) − kv·q̇) and a motor ``leg{i}_{joint}_ff`` (ctrl: feed-forward torque, N·m).
@@ -122,7 +123,8 @@ def robot_mjcf(robot: Robot, settings: VpSettings = VpSettings(), mesh_dir: str 
     if floor:
         ET.SubElement(world, "light", name="sun", pos="0 0 3", dir="0 0 -1", directional="true")
         ET.SubElement(world, "geom", {"name": "floor", "class": "ground", "type": "plane", "size": "0 0 0.05",
-                                      "pos": fmt_vector((0.0, 0.0, -settings.foot_radius)), "friction": "0.3 0.005 0.0001"})
+                                      "pos": fmt_vector((0.0, 0.0, -settings.foot_radius)),
+                                      "friction": "0.3 0.005 0.0001"})
     base = ET.SubElement(world, "body", name="base")
     ET.SubElement(base, "freejoint", name="base")
     _inertial(base, robot.trunk.mass, robot.trunk.com, inertia_tensor(robot.trunk.inertia))

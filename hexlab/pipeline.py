@@ -346,7 +346,8 @@ class _Problems:
         return lines
 
 
-def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, world: FloatArray) -> FloatArray | None:
+def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
+               world: FloatArray) -> FloatArray | None:
     """Slip equalities (n, 6, 2, 3) in G0 for feet slipping faster than v_s (NaN elsewhere), or None."""
     speed = np.linalg.norm(motion.slip_velocity, axis=-1)
     slipping = motion.contact & (speed > params.v_s)
@@ -375,7 +376,8 @@ def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: Flo
     landing = np.zeros(len(motion.t), dtype=bool)
     for k in range(2, len(motion.t)):
         for leg in np.flatnonzero(contact[k] & ~contact[k - 1]):
-            descent = float((feet_g[k - 2, leg] - feet_g[k - 1, leg]) @ normals_g[k, leg]) / (motion.t[k - 1] - motion.t[k - 2])
+            drop = float((feet_g[k - 2, leg] - feet_g[k - 1, leg]) @ normals_g[k, leg])
+            descent = drop / (motion.t[k - 1] - motion.t[k - 2])
             speed = min(max(descent, 0.0), IMPACT_SPEED_CAP)
             chi = footpad_geometry(delta[k, leg], params).chi
             direction = impact_direction(chi, s_hat[k, leg], normal_g=normals_g[k, leg])

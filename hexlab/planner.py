@@ -136,7 +136,8 @@ class TrunkPlan:
         self.start = np.array([m.start_x, m.start_y])
         heading = rot_z(self.yaw0)[:2, :2]
         if m.kind == "crab":
-            self.direction = heading @ np.array([math.sin(m.crab_direction_deg * DEG), math.cos(m.crab_direction_deg * DEG)])
+            angle = m.crab_direction_deg * DEG
+            self.direction = heading @ np.array([math.sin(angle), math.cos(angle)])
         else:
             self.direction = heading @ np.array([0.0, 1.0])
         self.turn_sign = 1.0 if m.turn_direction == "left" else -1.0
@@ -258,7 +259,8 @@ class GroundProfile:
 
         self._height = CubicSpline(grid, smoothed(heights.mean(axis=1)))
         px, py = smoothed(slopes[:, 0]), smoothed(slopes[:, 1])
-        self._tilt = (CubicSpline(grid, np.arctan(py)), CubicSpline(grid, -np.arcsin(px / np.sqrt(1.0 + px**2 + py**2))))
+        roll = -np.arcsin(px / np.sqrt(1.0 + px**2 + py**2))
+        self._tilt = (CubicSpline(grid, np.arctan(py)), CubicSpline(grid, roll))
 
     def height(self, s: float) -> float:
         """Smoothed ground height at path distance ``s`` (m)."""
@@ -321,12 +323,14 @@ def reach_hint(scenario: Scenario, err: UnreachableFootError) -> str:
     """Which inputs would bring an unreachable foot back, with their present values."""
     st, gait, motion = scenario.stance, scenario.gait, scenario.motion
     if err.kind == "beyond reach":
-        options = [f"a lower stance.body_height (now {st.body_height:g} m)", f"a shorter gait.stroke (now {gait.stroke:g} m)",
+        options = [f"a lower stance.body_height (now {st.body_height:g} m)",
+                   f"a shorter gait.stroke (now {gait.stroke:g} m)",
                    f"a smaller stance.spread (now {st.spread:g} m)"]
         if motion.kind == "turning":
             options.append(f"a larger motion.turn_radius (now {motion.turn_radius:g} m)")
     elif err.kind == "knee folded":
-        options = [f"a higher stance.body_height (now {st.body_height:g} m)", f"a larger stance.spread (now {st.spread:g} m)"]
+        options = [f"a higher stance.body_height (now {st.body_height:g} m)",
+                   f"a larger stance.spread (now {st.spread:g} m)"]
     else:
         options = [f"a larger stance.spread (now {st.spread:g} m)"]
     return "try " + ", ".join(options[:-1]) + " or " + options[-1] if len(options) > 1 else "try " + options[0]

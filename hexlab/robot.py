@@ -123,7 +123,8 @@ class Robot(_Frozen):
     pad_diameter: float = Field(default=0.025, gt=0.0, le=0.2, description="footpad diameter d, m")
     torque_limit: float = Field(default=6.0, gt=0.0, le=1000.0, description="actuator limit ±, N·m")
     joint_speed_limit: float = Field(default=15.0, gt=0.0, le=1000.0,
-                                     description="actuator speed limit ±, rad/s (not from the book; see JOINT_RANGES_DEG)")
+                                     description="actuator speed limit ±, rad/s (not from the book; see "
+                                     "JOINT_RANGES_DEG)")
 
     @field_validator("hips")
     @classmethod

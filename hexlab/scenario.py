@@ -33,10 +33,14 @@ class RobotSection(Section):
     other link lengths, other actuators)."""
 
     payload: bool = Field(True, description="carry the 4.244 kg payload (6.700 kg in all, else 2.456 kg)")
-    middle_hip_shift: float = Field(0.0, ge=0.0, le=0.12, description="middle hips moved outward (m): 0 rectangular trunk, 0.1 hexagonal (book §4.2.2.5)")
-    coxa_length: float = Field(0.085, ge=0.03, le=0.2, description="coxa length (m), l_i1; a changed link is stretched at the same density (mass, COM, inertia follow)")
-    femur_length: float = Field(0.12, ge=0.05, le=0.3, description="femur length (m), l_i2; a changed link is stretched at the same density (mass, COM, inertia follow)")
-    tibia_length: float = Field(0.10, ge=0.05, le=0.3, description="tibia length to the foot (m), l_i3; a changed link is stretched at the same density (mass, COM, inertia follow)")
+    middle_hip_shift: float = Field(0.0, ge=0.0, le=0.12, description="middle hips moved outward (m): 0 rectangular "
+                                    "trunk, 0.1 hexagonal (book §4.2.2.5)")
+    coxa_length: float = Field(0.085, ge=0.03, le=0.2, description="coxa length (m), l_i1; a changed link is "
+                               "stretched at the same density (mass, COM, inertia follow)")
+    femur_length: float = Field(0.12, ge=0.05, le=0.3, description="femur length (m), l_i2; a changed link is "
+                                "stretched at the same density (mass, COM, inertia follow)")
+    tibia_length: float = Field(0.10, ge=0.05, le=0.3, description="tibia length to the foot (m), l_i3; a changed "
+                                "link is stretched at the same density (mass, COM, inertia follow)")
     torque_limit: float = Field(6.0, ge=0.5, le=50.0, description="actuator torque limit ± (N·m)")
 
     def build(self) -> Robot:
@@ -57,14 +61,19 @@ class HeightMapGrid(Section):
 class TerrainSection(Section):
     """The ground: a height field in the terrain frame G, tilted by slope, bank and heading."""
 
-    kind: Literal["flat", "stairs", "rough", "heightmap"] = Field("flat", description="kind of ground: flat (or a plane by slope and bank), stairs, rough, or a height map")
-    slope_deg: float = Field(0.0, ge=-40.0, le=40.0, description="slope of the ground about X, climbing along +Y when positive (deg), α_G")
+    kind: Literal["flat", "stairs", "rough", "heightmap"] = Field("flat",
+                                                                  description="kind of ground: flat (or a plane by "
+                                                                  "slope and bank), stairs, rough, or a height map")
+    slope_deg: float = Field(0.0, ge=-40.0, le=40.0, description="slope of the ground about X, climbing along +Y "
+                             "when positive (deg), α_G")
     bank_deg: float = Field(0.0, ge=-40.0, le=40.0, description="bank of the ground about Y, the side tilt (deg), β_G")
-    heading_deg: float = Field(0.0, ge=-180.0, le=180.0, description="heading of the ground's frame about the vertical (deg), θ_G")
+    heading_deg: float = Field(0.0, ge=-180.0, le=180.0, description="heading of the ground's frame about the "
+                               "vertical (deg), θ_G")
     mu: float = Field(0.3, ge=0.05, le=2.0, description="static friction coefficient of the ground, μ_s")
     stair_rise: float = Field(0.05, ge=0.005, le=0.08, description="stairs: rise per step (m)")
     stair_tread: float = Field(0.25, ge=0.1, le=1.0, description="stairs: tread depth (m)")
-    stair_start: float = Field(0.35, ge=0.0, le=3.0, description="stairs: position of the first riser along +Y of G, measured from P0's start (motion.start_y), in m")
+    stair_start: float = Field(0.35, ge=0.0, le=3.0, description="stairs: position of the first riser along +Y of G, "
+                               "measured from P0's start (motion.start_y), in m")
     stair_direction: Literal["up", "down"] = Field("up", description="stairs: climb or descend")
     stair_count: int = Field(4, ge=1, le=40, description="stairs: number of steps before the landing")
     rough_amplitude: float = Field(0.015, ge=0.0, le=0.05, description="rough: peak height (m)")
@@ -72,9 +81,11 @@ class TerrainSection(Section):
     rough_seed: int = Field(1, ge=0, le=2**31 - 1, description="rough: random seed")
     heightmap: HeightMapGrid | None = Field(None, description="heightmap: the grid (required for kind = heightmap)")
     landing_heights: list[list[float]] | None = Field(
-        None, description="Method I: h' per leg (6 rows) and cycle, height of each new foothold over the previous one (m)")
+        None, description="Method I: h' per leg (6 rows) and cycle, height of each new foothold over the previous "
+        "one (m)")
     swing_heights: list[list[float]] | None = Field(
-        None, description="Method I: H_min per leg (6 rows) and cycle, highest ground on each swing path over lift-off (m)")
+        None, description="Method I: H_min per leg (6 rows) and cycle, highest ground on each swing path over "
+        "lift-off (m)")
 
     def build(self, start_y: float = 0.0) -> Terrain:
         """The :class:`~hexlab.terrain.Terrain` these settings describe (heights in G);
@@ -110,19 +121,24 @@ class TerrainSection(Section):
 class GaitSection(Section):
     """The periodic wave gait: duty factor, stroke, swing shape, cycles."""
 
-    duty_factor: float = Field(0.5, ge=0.5, le=0.9, description="fraction of a cycle each leg is in support (1/2 tripod, 2/3, 3/4)")
+    duty_factor: float = Field(0.5, ge=0.5, le=0.9, description="fraction of a cycle each leg is in support (1/2 "
+                               "tripod, 2/3, 3/4)")
     cycles: int = Field(3, ge=1, le=20, description="number of gait cycles, n")
-    stroke: float = Field(0.08, ge=0.005, le=0.2, description="body stroke during one support phase, along the motion (m), s0; the stride is s0/DF")
-    swing_height: float = Field(0.03, ge=0.0, le=0.12, description="swing lift above the highest ground on the swing path (m), H_min, unless Method I gives it")
+    stroke: float = Field(0.08, ge=0.005, le=0.2, description="body stroke during one support phase, along the "
+                          "motion (m), s0; the stride is s0/DF")
+    swing_height: float = Field(0.03, ge=0.0, le=0.12, description="swing lift above the highest ground on the swing "
+                                "path (m), H_min, unless Method I gives it")
     clearance: float = Field(0.002, ge=0.0, le=0.05, description="extra clearance at the swing apex (m), Δh")
-    swing_rise_fraction: float = Field(0.25, ge=0.05, le=0.45, description="fraction of the swing spent rising (and descending), κ")
+    swing_rise_fraction: float = Field(0.25, ge=0.05, le=0.45, description="fraction of the swing spent rising (and "
+                                       "descending), κ")
     foothold_rule: Literal["neutral", "stride", "stroke"] = Field(
         "neutral", description="neutral: each support centred on the foot's neutral place; stride: the book's rule, "
         "footholds from the initial stance at t = 0, each swing one stride S along the motion; stroke: the book's "
         "printed crab rule, each swing one body stroke s0, so the feet fall behind by S − s0 per cycle (the drift "
         "is centred on the neutral stance)")
     phase_offsets: list[float] | None = Field(
-        None, min_length=6, max_length=6, description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave gait")
+        None, min_length=6, max_length=6,
+        description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave gait")
     first_swing: int | None = Field(
         None, ge=1, le=6, description="the leg (1..6) that lifts first, with its tripod or wave group: the phases are "
         "shifted so it lifts at t = 0 (the book's figures show both tripods first); default: the book's order "
@@ -132,18 +148,25 @@ class GaitSection(Section):
 class MotionSection(Section):
     """The trunk motion: straight, crab or turning, with the book's ramps and per-cycle pulses."""
 
-    kind: Literal["straight", "crab", "turning"] = Field("straight", description="kind of motion: straight ahead, crab (sideways at an angle) or turning on a circle")
+    kind: Literal["straight", "crab", "turning"] = Field("straight",
+                                                         description="kind of motion: straight ahead, crab (sideways "
+                                                         "at an angle) or turning on a circle")
     speed: float = Field(0.1, ge=0.005, le=0.4, description="cruise speed of the body along its path (m/s)")
-    crab_angle_deg: float = Field(70.0, ge=20.0, le=90.0, description="crab: direction of motion from +Y toward +X (deg), θc")
+    crab_angle_deg: float = Field(70.0, ge=20.0, le=90.0, description="crab: direction of motion from +Y toward +X "
+                                  "(deg), θc")
     crab_relation: Literal["cot", "tan"] = Field(
         "cot", description="crab: ẏ = ẋ·cot θc (the case studies; the motion at θc from +Y) or ẋ·tan θc (Eq. 3.66 "
         "as printed; the motion at 90° − θc from +Y)")
     turn_radius: float = Field(1.5, ge=0.4, le=20.0, description="turning: radius of P0's circle (m)")
     turn_direction: Literal["left", "right"] = Field("left", description="turning: centre on the left (CCW) or right")
-    ramp_time: float = Field(0.8, ge=0.05, le=5.0, description="time to speed up at the start and slow down at the end (s), Δt")
-    height_rate_peak: float = Field(0.0, ge=-0.05, le=0.05, description="peak rate of the per-cycle body-height pulses (m/s), ż")
-    pitch_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle pitching pulses about X (rad/s), α̇0")
-    roll_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle rolling pulses about Y (rad/s), β̇0")
+    ramp_time: float = Field(0.8, ge=0.05, le=5.0, description="time to speed up at the start and slow down at the "
+                             "end (s), Δt")
+    height_rate_peak: float = Field(0.0, ge=-0.05, le=0.05, description="peak rate of the per-cycle body-height "
+                                    "pulses (m/s), ż")
+    pitch_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle pitching pulses "
+                                   "about X (rad/s), α̇0")
+    roll_rate_peak: float = Field(0.0, ge=-0.2, le=0.2, description="peak rate of the per-cycle rolling pulses about "
+                                  "Y (rad/s), β̇0")
     initial_pitch_deg: float = Field(0.0, ge=-20.0, le=20.0, description="initial pitch about X (deg), α0")
     initial_roll_deg: float = Field(0.0, ge=-20.0, le=20.0, description="initial roll about Y (deg), β0")
     initial_yaw_deg: float = Field(0.0, ge=-180.0, le=180.0, description="initial heading (yaw) of the body (deg), θ0")
@@ -154,7 +177,8 @@ class MotionSection(Section):
     start_x: float = Field(0.0, ge=-100.0, le=100.0, description="start position of the body origin P0, x in G (m)")
     start_y: float = Field(0.0, ge=-100.0, le=100.0, description="start position of the body origin P0, y in G (m)")
     follow_terrain: bool = Field(True, description="keep the body height above the ground under the feet (smoothed)")
-    tilt_to_ground: bool = Field(False, description="tilt the body (pitch and roll) to the plane fitted through the smoothed ground under the feet (stairs, height fields)")
+    tilt_to_ground: bool = Field(False, description="tilt the body (pitch and roll) to the plane fitted through the "
+                                 "smoothed ground under the feet (stairs, height fields)")
 
     @property
     def crab_direction_deg(self) -> float:
@@ -165,7 +189,8 @@ class MotionSection(Section):
 class StanceSection(Section):
     """The neutral foot placement relative to the body, from which footholds are planned."""
 
-    body_height: float = Field(0.10922, ge=0.04, le=0.2, description="height of the body origin P0 above the ground at the feet (m)")
+    body_height: float = Field(0.10922, ge=0.04, le=0.2, description="height of the body origin P0 above the ground "
+                               "at the feet (m)")
     spread: float = Field(0.20915, ge=0.12, le=0.29, description="horizontal hip-to-foot distance in the leg plane (m)")
     coxa_deg: float | list[float] | None = Field(
         None, description="neutral coxa angle (deg, −60…60), one for all legs or a list of six (legs 1..6); "
@@ -173,7 +198,8 @@ class StanceSection(Section):
     align_to_turn: bool = Field(
         False, description="turning: each leg plane along the line from the turning centre through its hip (the "
         "book's turning cases start with coxa angles that grow from front to rear), added to coxa_deg")
-    shift: float | None = Field(None, ge=-0.1, le=0.1, description="neutral feet moved forward along the body (m); default: centred under the COM")
+    shift: float | None = Field(None, ge=-0.1, le=0.1, description="neutral feet moved forward along the body (m); "
+                                "default: centred under the COM")
 
     @model_validator(mode="after")
     def _coxa_range(self) -> StanceSection:
@@ -190,9 +216,11 @@ class StanceSection(Section):
 class SlipSection(Section):
     """Support-phase foot slip (book §3.2.5.3): a straight line at a fixed angle, limited speed."""
 
-    speed: float = Field(0.0, ge=0.0, le=0.02, description="largest foot slip speed in support (m/s), v_f; 0 disables slip")
+    speed: float = Field(0.0, ge=0.0, le=0.02, description="largest foot slip speed in support (m/s), v_f; 0 "
+                         "disables slip")
     angle_deg: float = Field(0.0, ge=-180.0, le=180.0, description="direction of the slip from +X of G (deg), ε_s")
-    ramp_fraction: float = Field(0.25, ge=0.05, le=0.5, description="slip ramp as a fraction of the support phase, Δt_su")
+    ramp_fraction: float = Field(0.25, ge=0.05, le=0.5, description="slip ramp as a fraction of the support phase, "
+                                 "Δt_su")
 
 
 class ContactSection(Section):
@@ -203,20 +231,27 @@ class ContactSection(Section):
     damping: float = Field(1.0e7, ge=0.0, le=1e9, description="largest contact damping (N·s/m), C_max")
     penetration: float = Field(1.0e-5, ge=1e-7, le=1e-2, description="penetration at which the damping is full (m), p")
     mu_dynamic: float = Field(0.1, ge=0.01, le=1.5, description="dynamic (sliding) friction coefficient, μ_d")
-    stiction_velocity: float = Field(0.01, ge=1e-4, le=0.5, description="slip speed below which friction is static (m/s), v_s")
-    transition_velocity: float = Field(0.1, ge=1e-3, le=1.0, description="slip speed above which friction is dynamic (m/s), v_d")
+    stiction_velocity: float = Field(0.01, ge=1e-4, le=0.5, description="slip speed below which friction is static "
+                                     "(m/s), v_s")
+    transition_velocity: float = Field(0.1, ge=1e-3, le=1.0, description="slip speed above which friction is dynamic "
+                                       "(m/s), v_d")
 
 
 class DynamicsSection(Section):
     """Options of the inverse dynamics, the QP and the energy measure."""
 
-    friction_frame: Literal["terrain", "G0"] = Field("terrain", description="friction on the terrain normal, or on G0's Z (book-compatible)")
+    friction_frame: Literal["terrain", "G0"] = Field("terrain", description="friction on the terrain normal, or on "
+                                                     "G0's Z (book-compatible)")
     friction_model: Literal["pyramid4", "pyramid8", "cone"] = Field(
         "pyramid4", description="pyramid4: the book's inscribed four-sided pyramid (Eqs. 4.54–4.58); pyramid8: eight "
         "sides, closer to the cone; cone: the exact Coulomb cone |F_t| ≤ μ F_n (second-order cone, Clarabel)")
-    impact: Literal["off", "superpose"] = Field("off", description="add the compliant touchdown impact force (book Eqs. 4.21, 4.35) on top of the distribution")
-    regeneration: Literal["absolute", "positive", "signed"] = Field("absolute", description="how negative joint power counts: absolute |τq̇|, positive only, or signed")
-    solver: str = Field("daqp", max_length=40, description="QP solver of the force distribution: daqp (called directly) or "
+    impact: Literal["off", "superpose"] = Field("off", description="add the compliant touchdown impact force (book "
+                                                "Eqs. 4.21, 4.35) on top of the distribution")
+    regeneration: Literal["absolute", "positive", "signed"] = Field("absolute",
+                                                                    description="how negative joint power counts: "
+                                                                    "absolute |τq̇|, positive only, or signed")
+    solver: str = Field("daqp", max_length=40, description="QP solver of the force distribution: daqp (called "
+                        "directly) or "
                         "any other of qpsolvers.available_solvers (quadprog, …); the cone model uses Clarabel")
     contact: ContactSection = Field(default_factory=ContactSection)
 
@@ -254,7 +289,8 @@ class Scenario(BaseModel):
             raise ScenarioError(
                 f"motion.ramp_time = {self.motion.ramp_time} s is too long: the ramps cover "
                 f"{2 * ramp_distance:.3f} m, more than the {stride * self.gait.cycles:.3f} m of "
-                f"{self.gait.cycles} strides of {stride:.3f} m; at most {stride * self.gait.cycles / self.motion.speed:.2f} s")
+                f"{self.gait.cycles} strides of {stride:.3f} m; at most "
+                f"{stride * self.gait.cycles / self.motion.speed:.2f} s")
         if self.steps > MAX_STEPS:
             raise ScenarioError(f"the run has {self.steps} time steps, more than the limit {MAX_STEPS}: "
                              f"raise time_step or lower gait.cycles")
@@ -327,7 +363,8 @@ def schema_rows(model: type[BaseModel] | None = None, prefix: str = "") -> list[
         lo = next((getattr(m, a) for m in info.metadata for a in ("ge", "gt") if getattr(m, a, None) is not None), None)
         hi = next((getattr(m, a) for m in info.metadata for a in ("le", "lt") if getattr(m, a, None) is not None), None)
         choices = getattr(annotation, "__args__", None) if "Literal" in str(annotation) else None
-        span = " | ".join(map(str, choices)) if choices else (f"[{lo:g}, {hi:g}]" if lo is not None and hi is not None else "")
+        bounded = lo is not None and hi is not None
+        span = " | ".join(map(str, choices)) if choices else (f"[{lo:g}, {hi:g}]" if bounded else "")
         default = info.get_default(call_default_factory=True)
         rows.append((path, json.dumps(default) if not isinstance(default, BaseModel) else "…", span,
                      info.description or ""))

@@ -440,7 +440,8 @@ def zmp_from_wrench(force_sum: ArrayLike, moment_about_origin: ArrayLike, ground
     force = np.asarray(force_sum, dtype=float)
     mom = np.asarray(moment_about_origin, dtype=float)
     if force.shape[-1:] != (3,) or mom.shape != force.shape:
-        raise InputError(f"force_sum and moment_about_origin: expected matching (..., 3), got {force.shape}, {mom.shape}")
+        raise InputError(f"force_sum and moment_about_origin: expected matching (..., 3), got {force.shape}, "
+                         f"{mom.shape}")
     z0 = np.asarray(ground_height, dtype=float)
     fz = force[..., 2]
     pushed = np.isfinite(fz) & (fz > _REL_TOL * np.linalg.norm(force, axis=-1)) & np.isfinite(z0)

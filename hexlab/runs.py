@@ -8,7 +8,7 @@ arguments a double underscore stands for the dot (``gait__duty_factor=0.75``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
@@ -18,6 +18,9 @@ from hexlab.results import Result
 from hexlab.scenario import Scenario, describe_errors
 from hexlab.simulate import simulate as _simulate
 from hexlab.sweep import SweepTable, run_sweep, sweep_scenarios, sweep_table
+
+if TYPE_CHECKING:
+    from hexlab.vp import VpRun
 
 
 def scenario_of(scenario: Scenario | str, overrides: dict[str, Any] | None = None) -> Scenario:
@@ -61,6 +64,26 @@ def simulate(scenario: Scenario | str, /, *, kinematics_only: bool = False, **ov
         hexlab.errors.ScenarioError: as :func:`scenario_of`.
     """
     return _simulate(scenario_of(scenario, overrides), kinematics_only=kinematics_only)
+
+
+def vp(scenario: Scenario | str, /, **overrides: Any) -> VpRun:
+    """Check a run against the virtual prototype: MuJoCo forward-simulates the robot driven by the
+    plan (needs the ``vp`` extra).
+
+    Args:
+        scenario: a scenario or a preset name; ``**overrides`` as for :func:`simulate`.
+
+    Returns:
+        A :class:`~hexlab.vp.VpRun`: hexlab's ``result``, MuJoCo's ``series`` (``vp_`` columns) and
+        the ``report`` (``sum_fz_mean_rel``, ``tracking_max_deg``, ``tipped``, …).
+
+    Raises:
+        hexlab.errors.MissingExtraError: MuJoCo is not installed.
+        hexlab.errors.ScenarioError, hexlab.errors.UnreachableFootError: as :func:`simulate`.
+    """
+    from hexlab.vp import run_vp
+
+    return run_vp(scenario_of(scenario, overrides))
 
 
 def sweep(scenario: Scenario | str, grid: dict[str, list[Any]], /, *, kinematics_only: bool = False,

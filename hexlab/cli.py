@@ -16,20 +16,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from hexlab.cli_common import EXIT_BAD_INPUT, EXIT_IMPOSSIBLE, CliError, command
 from hexlab.errors import HexlabError, InfeasibleRunError, UnreachableFootError
 from hexlab.robot import Robot, book_robot
-
-EXIT_BAD_INPUT = 2
-EXIT_IMPOSSIBLE = 3
-
-
-class CliError(Exception):
-    """A user-facing failure: printed as one line, exits with ``code``."""
-
-    def __init__(self, message: str, code: int = EXIT_BAD_INPUT) -> None:
-        super().__init__(message)
-        self.code = code
-
 
 DESCRIPTION = ("hexlab: the gait lab of a six-legged robot (the multibody model of Mahapatra, Roy & Pratihar "
                "2020). Plan a gait, solve its inverse dynamics and foot forces, and measure energy and "
@@ -61,14 +50,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader went away (| head): stop quietly, as other tools do
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-
-
-def command(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, summary: str, example: str,
-            details: str = "") -> argparse.ArgumentParser:
-    """A subcommand with a one-line ``summary`` (the list in ``hexlab --help``), a description
-    and an ``example`` in its own ``--help``."""
-    return sub.add_parser(name, help=summary, description=f"{summary}. {details}".strip(),
-                          epilog=f"example:\n  {example}", formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -108,7 +89,7 @@ def _parser() -> argparse.ArgumentParser:
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
 
-    from hexlab import commands  # scenario-level commands; imported late, they import this module
+    from hexlab import commands  # the scenario-level commands (imported when the parser is built)
 
     commands.register(sub)
     return parser
@@ -174,6 +155,4 @@ def _cmd_export_meshes(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from hexlab.cli import main as _main  # the package module, so its CliError is the one raised
-
-    sys.exit(_main())
+    sys.exit(main())

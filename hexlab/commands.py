@@ -10,7 +10,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from hexlab import presets
-from hexlab.cli import EXIT_IMPOSSIBLE, CliError, command
+from hexlab.cli_common import EXIT_IMPOSSIBLE, CliError, command
 from hexlab.scenario import Scenario, describe_errors, parse_value
 
 

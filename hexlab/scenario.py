@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -22,9 +22,9 @@ from hexlab.terrain import FlatTerrain, HeightMapTerrain, RoughTerrain, Staircas
 
 
 class Section(BaseModel):
-    """A frozen, strict scenario section: unknown fields are errors."""
+    """A frozen, strict scenario section: unknown fields are errors, and so are NaN and ±infinity."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class RobotSection(Section):
@@ -48,9 +48,30 @@ class RobotSection(Section):
 class HeightMapGrid(Section):
     """A height map in the terrain frame: z[j][k] is the height at (x[k], y[j]) (m)."""
 
-    x: list[float] = Field(min_length=2, max_length=2000, description="grid x, ascending (m)")
-    y: list[float] = Field(min_length=2, max_length=2000, description="grid y, ascending (m)")
-    z: list[list[float]] = Field(description="heights, one row per y (m)")
+    x: list[float] = Field(min_length=2, max_length=2000, description="grid x, strictly ascending (m)")
+    y: list[float] = Field(min_length=2, max_length=2000, description="grid y, strictly ascending (m)")
+    z: list[Annotated[list[float], Field(min_length=2, max_length=2000)]] = Field(
+        min_length=2, max_length=2000, description="heights, one row per y, each with one value per x (m)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> HeightMapGrid:
+        for name in ("x", "y"):
+            axis = getattr(self, name)
+            for i in range(1, len(axis)):
+                if not axis[i] > axis[i - 1]:
+                    raise ValueError(f"terrain.heightmap.{name}[{i}] = {axis[i]} is not above {name}[{i - 1}] = "
+                                     f"{axis[i - 1]}: the grid must be strictly ascending")
+        if len(self.z) != len(self.y):
+            raise ValueError(f"terrain.heightmap.z has {len(self.z)} rows, expected {len(self.y)} (one per y value)")
+        for j, row in enumerate(self.z):
+            if len(row) != len(self.x):
+                raise ValueError(f"terrain.heightmap.z[{j}] has {len(row)} values, expected {len(self.x)} "
+                                 "(one per x value)")
+        return self
+
+
+MethodIRow = Annotated[list[Annotated[float, Field(ge=-0.1, le=0.1)]], Field(min_length=1, max_length=20)]
+"""One leg's row of a Method I table: a value per gait cycle (m), at least ``gait.cycles`` of them."""
 
 
 class TerrainSection(Section):
@@ -70,10 +91,12 @@ class TerrainSection(Section):
     rough_wavelength: float = Field(0.5, ge=0.1, le=5.0, description="rough: typical wavelength (m)")
     rough_seed: int = Field(1, ge=0, le=2**31 - 1, description="rough: random seed")
     heightmap: HeightMapGrid | None = Field(None, description="heightmap: the grid (required for kind = heightmap)")
-    landing_heights: list[list[float]] | None = Field(
-        None, description="Method I: h' per leg (6 rows) and cycle, height of each new foothold over the previous one (m)")
-    swing_heights: list[list[float]] | None = Field(
-        None, description="Method I: H_min per leg (6 rows) and cycle, highest ground on each swing path over lift-off (m)")
+    landing_heights: list[MethodIRow] | None = Field(
+        None, min_length=6, max_length=6,
+        description="Method I: h' per leg (6 rows) and cycle, height of each new foothold over the previous one (m)")
+    swing_heights: list[MethodIRow] | None = Field(
+        None, min_length=6, max_length=6,
+        description="Method I: H_min per leg (6 rows) and cycle, highest ground on each swing path over lift-off (m)")
 
     def build(self) -> Terrain:
         """The :class:`~hexlab.terrain.Terrain` these settings describe (heights in G)."""
@@ -120,8 +143,22 @@ class GaitSection(Section):
         "footholds from the initial stance at t = 0, each swing one stride S along the motion; stroke: the book's "
         "printed crab rule, each swing one body stroke s0, so the feet fall behind by S − s0 per cycle (the drift "
         "is centred on the neutral stance)")
-    phase_offsets: list[float] | None = Field(
-        None, min_length=6, max_length=6, description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave gait")
+    phase_offsets: list[Annotated[float, Field(ge=0.0, lt=1.0)]] | None = Field(
+        None, min_length=6, max_length=6, description="lift-off phase of legs 1..6 in [0, 1); default: the book's wave "
+        "gait; at every phase at least one leg must be in support")
+
+    @model_validator(mode="after")
+    def _one_foot_down(self) -> GaitSection:
+        """Each leg swings for ``1 − DF`` of the cycle from its lift-off phase; all six in the air is no gait."""
+        if self.phase_offsets is None:
+            return self
+        swing = 1.0 - self.duty_factor
+        for start in self.phase_offsets:  # the most legs are in the air just after some lift-off
+            if all((start - phase) % 1.0 < swing - 1e-9 for phase in self.phase_offsets):
+                raise ValueError(
+                    f"gait.phase_offsets = {list(self.phase_offsets)}: at phase {start:g} all six legs are in "
+                    f"swing (each swings for 1 - duty_factor = {swing:g} of the cycle); at least one must support")
+        return self
 
 
 class MotionSection(Section):
@@ -195,7 +232,7 @@ class DynamicsSection(Section):
 class Scenario(BaseModel):
     """One run of the gait lab."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", title="hexlab scenario")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, title="hexlab scenario")
 
     name: str = Field("custom", max_length=80, description="a label")
     description: str = Field("", max_length=2000, description="what the run shows")

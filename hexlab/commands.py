@@ -40,6 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     serve.add_argument("--lab-port", type=int, default=8080, help="live lab port (default 8080)")
     serve.add_argument("--data-dir", type=Path, default=None,
                        help="job store and results (default $HEXLAB_DATA_DIR or ./data)")
+    serve.add_argument("--allowed-host", dest="allowed_hosts", action="append", default=None, metavar="NAME",
+                       help="a host name clients reach the REST API by (repeatable; '*.example.org' for subdomains, "
+                            "'*' for any); default $HEXLAB_ALLOWED_HOSTS (comma separated), else loopback names "
+                            "and the --host address")
     serve.set_defaults(run=_cmd_serve)
 
 
@@ -162,5 +166,6 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from server.app import serve
 
     data_dir = args.data_dir or Path(os.environ.get("HEXLAB_DATA_DIR", "data"))
-    serve(host=args.host, port=args.port, lab_port=args.lab_port, data_dir=data_dir)
+    allowed = args.allowed_hosts or [h for h in os.environ.get("HEXLAB_ALLOWED_HOSTS", "").split(",") if h.strip()]
+    serve(host=args.host, port=args.port, lab_port=args.lab_port, data_dir=data_dir, allowed_hosts=allowed)
     return 0

@@ -3,39 +3,51 @@
 ``create_app(settings)`` builds the FastAPI app. Synchronous runs (``POST /simulate``) execute in
 the thread pool, bounded by ``Settings.max_sync_steps``; anything larger goes through ``/jobs``,
 which runs its items in worker processes and keeps them in a durable store (:mod:`server.jobs`).
+Request bodies are capped (``Settings.max_body_bytes``) before they are read, and parsed and
+validated in worker threads, bounds first (:mod:`server.bodies`); the ``Host`` header must name
+an allowed host (:mod:`server.guards`).
 Errors: bad input is 422 with ``{"detail": [{"loc", "msg", "type", ...}]}`` whose ``msg`` names the
 field path, the value and the limit; an unreachable foothold is 422 naming the leg and the time;
-too large a request is 413, a full queue 429. No input yields a 500 with a traceback.
+too large a request is 413, a full queue 429, a full data directory 507; any other error is
+``{"detail": "..."}``. No input yields a 500 with a traceback.
 """
 
 from __future__ import annotations
 
-import json
+import asyncio
 import logging
-import math
 import os
 import re
+import sqlite3
 import threading
 import uuid
+import weakref
 from contextlib import asynccontextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any, AsyncIterator, Literal
 
 import numpy as np
-from fastapi import APIRouter, Body, FastAPI, HTTPException, Path as PathParam, Query, Request
+from fastapi import APIRouter, FastAPI, HTTPException, Path as PathParam, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from hexlab import presets
-from hexlab.results import Result
+from hexlab.results import Result, json_safe
 from hexlab.scenario import Scenario
-from hexlab.sweep import grid_points
 from hexlab.tables import table_csv, table_parquet
-from server.jobs import JOB_STATES, JobRunner, JobStore, QueueFull
-from server.settings import Settings
+from server.bodies import JobBatch, JobSweep, parse_job, parse_scenario
+from server.diskspace import DiskGuard, is_disk_full
+from server.docs import install_openapi, install_pages, json_body, ref
+from server.errors import error_responses, format_request_errors, unprocessable
+from server.guards import BodyLimit, HostGuard
+from server.jobs import JOB_STATES, JobRunner, JobSpec, JobStore, QueueFull
+from server.responses import JobPurged, JsonSchema, ResultsTable, SeriesResult, Summary
+from server.settings import MAX_ITEMS_PER_JOB, Settings
 
 log = logging.getLogger("hexlab.server.api")
 
@@ -43,6 +55,7 @@ PREFIX = "/api/v1"
 PARQUET = "application/vnd.apache.parquet"
 CSV = "text/csv"
 Format = Literal["json", "csv", "parquet"]
+HTTP_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
 JobState = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
 assert set(JobState.__args__) == set(JOB_STATES)  # type: ignore[attr-defined]
 
@@ -54,11 +67,20 @@ class PresetInfo(BaseModel):
 
 
 class Health(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "status": "ok", "versions": {"hexlab": "0.1.0", "pinocchio": "4.1.0", "numpy": "2.4.6"},
+        "lab_url": "http://127.0.0.1:8080",
+        "jobs": {"active": 0, "max_queue": 8, "workers": 2, "items_in_flight": 0},
+        "limits": {"max_sync_steps": 4000, "max_job_steps": 20000, "max_items_per_job": 200,
+                   "max_body_bytes": 8388608},
+        "storage": {"free_bytes": 52613349376, "min_free_bytes": 67108864, "full": False}}]})
+
     status: Literal["ok"]
     versions: dict[str, str | None]
     lab_url: str | None
     jobs: dict[str, int]
     limits: dict[str, int]
+    storage: dict[str, int | bool] = Field(description="free space of the data directory; new jobs get 507 while full")
 
 
 class Progress(BaseModel):
@@ -71,7 +93,7 @@ class ItemStatus(BaseModel):
     k: int
     state: Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
     point: dict[str, Any] = Field(description="the swept values of this item, by dotted path")
-    summary: dict[str, Any] | None
+    summary: Summary | None
     error: str | None
 
 
@@ -88,6 +110,13 @@ class JobInfo(BaseModel):
 
 
 class JobStatus(JobInfo):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "id": "3f9c0a7e1b2d4c5f", "state": "running", "progress": {"done": 1, "failed": 0, "total": 2},
+        "created": 1765530000.1, "started": 1765530000.2, "finished": None, "kinematics_only": False,
+        "swept": ["motion.speed"], "note": None,
+        "items": [{"k": 0, "state": "done", "point": {"motion.speed": 0.05}, "summary": None, "error": None},
+                  {"k": 1, "state": "running", "point": {"motion.speed": 0.1}, "summary": None, "error": None}]}]})
+
     items: list[ItemStatus]
 
 
@@ -96,108 +125,35 @@ class JobList(BaseModel):
 
 
 class JobAccepted(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"id": "3f9c0a7e1b2d4c5f", "total": 4, "state": "queued", "url": "/api/v1/jobs/3f9c0a7e1b2d4c5f"}]})
+
     id: str
     total: int
     state: JobState
     url: str
 
 
-class JobRequest(BaseModel):
-    """A batch: either ``scenarios`` (a list), or a sweep ``base`` × ``grid`` (cartesian product)."""
-
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"base": {"preset": "tripod-flat"}, "grid": {"motion.speed": [0.05, 0.1], "gait.duty_factor": [0.5, 0.75]}},
-        {"scenarios": [{"gait": {"cycles": 1}}, {"gait": {"cycles": 1, "duty_factor": 0.75}}]},
-    ]})
-
-    scenarios: list[Scenario] | None = Field(None, description="the items, each a (partial) scenario")
-    base: dict[str, Any] | None = Field(
-        None, description='sweep base: a (partial) scenario, or {"preset": NAME} with optional '
-                          '"overrides": {dotted.path: value}')
-    grid: dict[str, list[Any]] | None = Field(
-        None, description="sweep axes: dotted path → values; one item per point of the cartesian product")
-    kinematics_only: bool = Field(False, description="skip the inverse dynamics, QP and energy")
+def _series_responses(what: str) -> dict[int | str, dict[str, Any]]:
+    """The 200 of a route answering a run's series: JSON (typed), CSV or Parquet."""
+    return {200: {"model": SeriesResult, "description": f"{what}: JSON (default), CSV or Parquet (`format`)",
+                  "content": {CSV: {"schema": {"type": "string"}},
+                              PARQUET: {"schema": {"type": "string", "format": "binary"}}}}}
 
 
-SERIES_RESPONSES: dict[int | str, dict[str, Any]] = {
-    200: {
-        "description": "the series: JSON (default), CSV or Parquet (`format`)",
-        "content": {
-            "application/json": {"schema": {"type": "object"}},
-            CSV: {"schema": {"type": "string"}},
-            PARQUET: {"schema": {"type": "string", "format": "binary"}},
-        },
-    }
-}
+class _LoopSemaphore:
+    """A bound on concurrent work per event loop (one app may serve several loops, as tests do)."""
 
+    def __init__(self, value: int) -> None:
+        self.value = value
+        self._by_loop: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
+            weakref.WeakKeyDictionary())
 
-def _err(status: int, description: str) -> dict[int | str, dict[str, Any]]:
-    return {status: {"description": description}}
-
-
-# ---- error formatting ---------------------------------------------------------------------------
-def _shown(value: Any) -> str:
-    if isinstance(value, (bool, int, float, str)) or value is None:
-        text = json.dumps(value) if not (isinstance(value, float) and not math.isfinite(value)) else str(value)
-        return text if len(text) <= 80 else text[:77] + "…"
-    return "…"
-
-
-def describe_error(error: dict[str, Any], skip: int = 0) -> str:
-    """``path = value: message`` for one pydantic error (``loc`` minus its first ``skip`` parts)."""
-    loc = [str(p) for p in error.get("loc", ())[skip:]]
-    msg = str(error.get("msg", "invalid")).removeprefix("Value error, ").removeprefix("Assertion failed, ")
-    if not loc:
-        return msg
-    shown = _shown(error.get("input"))
-    if shown == "…":  # a section or a whole object: its validator's message says what is wrong
-        return f"{'.'.join(loc)}: {msg}"
-    return f"{'.'.join(loc)} = {shown}: {msg}"
-
-
-def _safe_ctx(ctx: Any) -> dict[str, Any] | None:
-    if not isinstance(ctx, dict):
-        return None
-    return {str(k): (v if isinstance(v, (bool, int, float, str)) or v is None else str(v)) for k, v in ctx.items()
-            if k != "error"}  # a validator's error is already the message
-
-
-def _error_entry(error: dict[str, Any], loc: list[Any], msg: str, **extra: Any) -> dict[str, Any]:
-    entry: dict[str, Any] = {"loc": loc, "msg": msg, "type": error.get("type", "value_error")}
-    value = error.get("input")
-    if (isinstance(value, (bool, int)) or value is None or (isinstance(value, str) and len(value) <= 200)
-            or (isinstance(value, float) and math.isfinite(value))):
-        entry["input"] = value
-    ctx = _safe_ctx(error.get("ctx"))
-    if ctx:
-        entry["ctx"] = ctx
-    entry.update(extra)
-    return entry
-
-
-def format_request_errors(errors: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """FastAPI's request errors with messages that name the field path, value and limit."""
-    out = []
-    for e in errors:
-        loc = list(e.get("loc", ()))
-        if len(loc) >= 3 and loc[0] == "body" and loc[1] == "scenarios" and isinstance(loc[2], int):
-            out.append(_error_entry(e, loc, f"item {loc[2]}: {describe_error(e, skip=3)}", item=loc[2]))
-        elif loc and loc[0] == "body":
-            out.append(_error_entry(e, loc, describe_error(e, skip=1)))
-        elif loc and loc[0] in ("query", "path"):
-            out.append(_error_entry(e, loc, f"{loc[0]} parameter {describe_error(e, skip=1)}"))
-        else:
-            out.append(_error_entry(e, loc, describe_error(e)))
-    return out
-
-
-def _validation_detail(err: ValidationError, prefix: list[Any], label: str = "", **extra: Any) -> list[dict[str, Any]]:
-    return [_error_entry(e, [*prefix, *e["loc"]], f"{label}{describe_error(e)}", **extra)
-            for e in err.errors(include_url=False)]
-
-
-def _unprocessable(detail: list[dict[str, Any]]) -> HTTPException:
-    return HTTPException(status_code=422, detail=detail[:100])
+    def get(self) -> asyncio.Semaphore:
+        loop = asyncio.get_running_loop()
+        if loop not in self._by_loop:
+            self._by_loop[loop] = asyncio.Semaphore(self.value)
+        return self._by_loop[loop]
 
 
 # ---- helpers ------------------------------------------------------------------------------------
@@ -220,17 +176,23 @@ def _series_response(result: Result, fmt: str, stem: str) -> Response:
     if fmt == "parquet":
         return Response(result.to_parquet(), media_type=PARQUET,
                         headers={"Content-Disposition": f'attachment; filename="{stem}.parquet"'})
-    return JSONResponse(result.to_json())
+    payload = result.to_json()
+    payload["summary"] = json_safe(payload["summary"])  # JSON has no NaN: a non-finite number is null
+    return JSONResponse(payload)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The REST app for ``settings`` (default: data in ``$HEXLAB_DATA_DIR`` or ``./data``)."""
     if settings is None:
         settings = Settings(data_dir=Path(os.environ.get("HEXLAB_DATA_DIR", "data")))
-    store = JobStore(settings.data_dir)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    disk = DiskGuard(settings.data_dir, settings.min_free_bytes, settings.disk_reserve_bytes)
+    store = JobStore(settings.data_dir, disk=disk)
     runner = JobRunner(store, workers=settings.workers, start_method=settings.start_method,
-                       shutdown_grace_s=settings.shutdown_grace_s)
+                       shutdown_grace_s=settings.shutdown_grace_s, disk=disk)
     sync_slots = threading.BoundedSemaphore(settings.sync_concurrency)
+    parse_slots = _LoopSemaphore(settings.parse_concurrency)
+    versions = _versions()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -242,20 +204,44 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(
         title="hexlab REST API",
-        version=_versions()["hexlab"] or "0",
+        version=versions["hexlab"] or "0",
         description=__doc__,
         openapi_url=f"{PREFIX}/openapi.json",
-        docs_url=f"{PREFIX}/docs",
+        docs_url=None,
         redoc_url=None,
         lifespan=lifespan,
     )
     app.state.settings = settings
     app.state.store = store
     app.state.runner = runner
+    app.state.disk = disk
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(HostGuard, allowed=settings.allowed_hosts)  # outermost: before the body is read
 
     @app.exception_handler(RequestValidationError)
     async def _on_request_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse(status_code=422, content={"detail": format_request_errors(list(exc.errors())[:100])})
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _on_http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        headers = dict(exc.headers or {})
+        detail = exc.detail
+        if exc.status_code == 405:  # Allow: every method some route takes on this path, not just the first one's
+            methods = [m for m in HTTP_METHODS if any(route.matches({**request.scope, "method": m})[0] == Match.FULL
+                                                      for route in app.router.routes)]
+            headers["Allow"] = ", ".join(methods)
+            detail = f"method {request.method} is not allowed on {request.url.path}; allowed: {', '.join(methods)}"
+        return JSONResponse(status_code=exc.status_code, content={"detail": detail}, headers=headers)
+
+    @app.exception_handler(sqlite3.Error)
+    @app.exception_handler(OSError)
+    async def _on_storage_error(request: Request, exc: Exception) -> JSONResponse:
+        if is_disk_full(exc):
+            log.error("%s %s: the data directory is full: %s", request.method, request.url.path, exc)
+            return JSONResponse(status_code=507, content={"detail": (
+                f"the data directory is full ({exc}): free space (DELETE {PREFIX}/jobs/{{id}}?purge=true removes "
+                "a finished job and its files) and retry")})
+        return await _on_error(request, exc)
 
     @app.exception_handler(Exception)
     async def _on_error(request: Request, exc: Exception) -> JSONResponse:  # last resort
@@ -266,27 +252,34 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     api = APIRouter(prefix=PREFIX)
 
     # ---- info ---------------------------------------------------------------------------------
-    @api.get("/health", response_model=Health, summary="server status, versions and the live lab's URL")
+    @api.get("/health", response_model=Health, summary="server status, versions and the live lab's URL",
+             responses=error_responses(400))
     def health() -> dict[str, Any]:
+        free = disk.free_bytes()
         return {
             "status": "ok",
-            "versions": _versions(),
+            "versions": versions,
             "lab_url": settings.lab_url,
             "jobs": {"active": store.active_count(), "max_queue": settings.max_queue, "workers": settings.workers,
                      "items_in_flight": runner.busy},
             "limits": {"max_sync_steps": settings.max_sync_steps, "max_job_steps": settings.max_job_steps,
-                       "max_items_per_job": settings.max_items_per_job},
+                       "max_items_per_job": settings.max_items_per_job, "max_body_bytes": settings.max_body_bytes},
+            "storage": {"free_bytes": free, "min_free_bytes": settings.min_free_bytes,
+                        "full": free < settings.min_free_bytes},
         }
 
-    @api.get("/schema", summary="the scenario JSON schema (units, ranges, defaults)")
+    @api.get("/schema", response_model=JsonSchema, response_model_by_alias=True,
+             summary="the scenario JSON schema (units, ranges, defaults)", responses=error_responses(400))
     def schema() -> dict[str, Any]:
         return Scenario.model_json_schema()
 
-    @api.get("/presets", response_model=list[PresetInfo], summary="preset names and descriptions")
+    @api.get("/presets", response_model=list[PresetInfo], summary="preset names and descriptions",
+             responses=error_responses(400))
     def list_presets() -> list[dict[str, str]]:
         return [{"name": n, "description": presets.load(n).description} for n in presets.names()]
 
-    @api.get("/presets/{name}", summary="one preset's full scenario", responses=_err(404, "no such preset"))
+    @api.get("/presets/{name}", response_model=Scenario, summary="one preset's full scenario",
+             responses=error_responses(400, 404, 422, _404="no such preset (the message lists the known ones)"))
     def get_preset(name: str = PathParam(max_length=200)) -> dict[str, Any]:
         try:
             scenario = presets.load(name)
@@ -296,22 +289,32 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     # ---- one run ------------------------------------------------------------------------------
     @api.post("/simulate", summary="run one (partial) scenario and return summary and series",
-              responses={**SERIES_RESPONSES, **_err(413, "too many time steps: use /jobs"),
-                         **_err(422, "invalid scenario, or an unreachable foothold")})
-    def simulate_one(
-        scenario: Scenario = Body(description="a scenario; missing fields take their defaults"),
+              responses={**_series_responses("the run"),
+                         **error_responses(400, 413, 422, _413="too many time steps (use /jobs), or too large a body",
+                                           _422="invalid scenario, or an unreachable foothold")},
+              openapi_extra=json_body(ref(Scenario), "a scenario; missing fields take their defaults",
+                                      {"one tripod cycle": {"time_step": 0.05, "gait": {"cycles": 1}}}))
+    async def simulate_one(
+        request: Request,
         fmt: Format = Query("json", alias="format", description="json: {summary, series, scenario}; csv/parquet: the series"),
         kinematics_only: bool = Query(False, description="skip the inverse dynamics, QP and energy"),
     ) -> Response:
+        raw = await request.body()
+        async with parse_slots.get():
+            scenario = await run_in_threadpool(parse_scenario, raw)
         steps = scenario.steps
         if steps > settings.max_sync_steps:
             raise HTTPException(413, detail=(
                 f"the run has {steps} time steps, more than the limit {settings.max_sync_steps} of POST "
                 f"{PREFIX}/simulate: submit it as a job with POST {PREFIX}/jobs (up to "
                 f"{settings.max_job_steps} steps per item), or raise time_step / lower gait.cycles"))
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name)[:60].strip("._") or "series"
+        return await run_in_threadpool(_simulate_response, scenario, kinematics_only, fmt, stem)
+
+    def _simulate_response(scenario: Scenario, kinematics_only: bool, fmt: str, stem: str) -> Response:
         with sync_slots:
             result = _run(scenario, kinematics_only)
-        return _series_response(result, fmt, re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name)[:60].strip("._") or "series")
+        return _series_response(result, fmt, stem)
 
     def _run(scenario: Scenario, kinematics_only: bool) -> Result:
         from hexlab.kinematics import UnreachableFootError
@@ -320,114 +323,47 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             return simulate(scenario, kinematics_only=kinematics_only)
         except UnreachableFootError as err:
-            raise _unprocessable([{"loc": ["body"], "msg": str(err), "type": "unreachable_foot",
-                                   "ctx": {"leg": err.leg, "time": err.time}}]) from None
+            raise unprocessable([{"loc": ["body"], "msg": str(err), "type": "unreachable_foot",
+                                  "ctx": {"leg": err.leg, "time": err.time}}]) from None
         except ValueError as err:  # the engine rejects an inconsistent input
             log.warning("scenario rejected by the engine: %s", err, exc_info=True)
-            raise _unprocessable([{"loc": ["body"], "msg": f"the scenario cannot be simulated: {err}",
-                                   "type": "engine_rejected"}]) from None
+            raise unprocessable([{"loc": ["body"], "msg": f"the scenario cannot be simulated: {err}",
+                                  "type": "engine_rejected"}]) from None
 
     # ---- jobs ---------------------------------------------------------------------------------
     @api.post("/jobs", status_code=202, response_model=JobAccepted,
               summary="submit a batch or a sweep; runs in worker processes",
-              responses={**_err(413, "a scenario has too many time steps"),
-                         **_err(422, "invalid batch: names the item, field, value and limit"),
-                         **_err(429, "too many jobs queued or running")})
-    def submit_job(request: JobRequest, response: Response) -> dict[str, Any]:
-        scenarios, points, swept = _expand(request)
-        for k, s in enumerate(scenarios):
-            if s.steps > settings.max_job_steps:
-                raise HTTPException(413, detail=(
-                    f"item {k} has {s.steps} time steps, more than the limit {settings.max_job_steps} of this "
-                    "server per job item: raise time_step or lower gait.cycles"))
+              responses=error_responses(400, 413, 422, 429, 507, _413="an item has too many time steps, or too large a body",
+                                        _422="invalid job: names the item, field, value and limit"),
+              openapi_extra=json_body({"anyOf": [ref(JobBatch), ref(JobSweep)]},
+                                      "a batch (scenarios) or a sweep (base × grid), not both", {
+                                          "sweep": {"base": {"preset": "tripod-flat"},
+                                                    "grid": {"motion.speed": [0.05, 0.1], "gait.duty_factor": [0.5, 0.75]}},
+                                          "batch": {"scenarios": [{"gait": {"cycles": 1}},
+                                                                  {"gait": {"cycles": 1, "duty_factor": 0.75}}]}}))
+    async def submit_job(request: Request, response: Response) -> dict[str, Any]:
+        raw = await request.body()
+        async with parse_slots.get():
+            spec = await run_in_threadpool(parse_job, raw, settings)
+        job_id = await run_in_threadpool(_accept, spec)
+        url = f"{PREFIX}/jobs/{job_id}"
+        response.headers["Location"] = url
+        return {"id": job_id, "total": spec.total, "state": "queued", "url": url}
+
+    def _accept(spec: JobSpec) -> str:
+        shortage = disk.shortage()
+        if shortage is not None:
+            raise HTTPException(507, detail=(
+                f"{shortage}: free space (DELETE {PREFIX}/jobs/{{id}}?purge=true removes a finished job and its files) "
+                "and retry"))
         try:
-            job_id = store.create(scenarios, points, swept, request.kinematics_only, settings.max_queue)
+            job_id = store.create(spec, settings.max_queue)
         except QueueFull as err:
             raise HTTPException(429, detail=f"{err}; retry when a job has finished", headers={"Retry-After": "5"}) from None
         runner.submit(job_id)
-        url = f"{PREFIX}/jobs/{job_id}"
-        response.headers["Location"] = url
-        return {"id": job_id, "total": len(scenarios), "state": "queued", "url": url}
+        return job_id
 
-    def _expand(request: JobRequest) -> tuple[list[Scenario], list[dict[str, Any]], list[str]]:
-        limit = settings.max_items_per_job
-        if request.scenarios is not None:
-            if request.base is not None or request.grid is not None:
-                raise _unprocessable([{"loc": ["body"], "type": "value_error",
-                                       "msg": "give either scenarios, or base and grid, not both"}])
-            if not request.scenarios:
-                raise _unprocessable([{"loc": ["body", "scenarios"], "type": "too_short",
-                                       "msg": "scenarios = []: give at least one scenario"}])
-            if len(request.scenarios) > limit:
-                raise _unprocessable([{"loc": ["body", "scenarios"], "type": "too_long", "ctx": {"max_length": limit},
-                                       "msg": f"scenarios has {len(request.scenarios)} items, more than the limit "
-                                              f"{limit} per job: split the batch"}])
-            return list(request.scenarios), [{} for _ in request.scenarios], []
-        if request.base is None:
-            raise _unprocessable([{"loc": ["body"], "type": "missing",
-                                   "msg": "give scenarios (a list), or a sweep: base (a scenario or {\"preset\": NAME}) and grid"}])
-        base = _base_scenario(request.base)
-        grid = request.grid or {}
-        errors = []
-        for path, values in grid.items():
-            if not values:
-                errors.append({"loc": ["body", "grid", path], "type": "too_short",
-                               "msg": f"grid.{path} = []: give at least one value"})
-                continue
-            try:
-                base.with_overrides({path: values[0]})
-            except KeyError as err:
-                errors.append({"loc": ["body", "grid", path], "type": "unknown_field", "msg": f"grid: {err.args[0]}"})
-            except ValidationError:
-                pass  # reported per item below
-        if errors:
-            raise _unprocessable(errors)
-        total = math.prod(len(v) for v in grid.values())
-        if total > limit:
-            raise _unprocessable([{"loc": ["body", "grid"], "type": "too_long", "ctx": {"max_length": limit},
-                                   "msg": f"the grid has {total} points ({' × '.join(str(len(v)) for v in grid.values())}), "
-                                          f"more than the limit {limit} per job: use fewer values"}])
-        swept = list(grid)
-        scenarios, points = [], []
-        for k, point in enumerate(grid_points(grid)):
-            try:
-                scenarios.append(base.with_overrides(point) if point else base)
-            except ValidationError as err:
-                where = ", ".join(f"{p} = {_shown(v)}" for p, v in point.items())
-                errors += _validation_detail(err, ["body", "grid", k], f"item {k} ({where}): ", item=k)
-            points.append(point)
-        if errors:
-            raise _unprocessable(errors)
-        return scenarios, points, swept
-
-    def _base_scenario(base: dict[str, Any]) -> Scenario:
-        if "preset" in base:
-            extra = set(base) - {"preset", "overrides"}
-            if extra:
-                raise _unprocessable([{"loc": ["body", "base", sorted(extra)[0]], "type": "extra_forbidden",
-                                       "msg": f"base with a preset takes only 'preset' and 'overrides', not {', '.join(sorted(extra))}"}])
-            name, overrides = base["preset"], base.get("overrides") or {}
-            if not isinstance(name, str) or not isinstance(overrides, dict):
-                raise _unprocessable([{"loc": ["body", "base"], "type": "type_error",
-                                       "msg": "base.preset must be a name and base.overrides an object {dotted.path: value}"}])
-            try:
-                scenario = presets.load(name)
-            except KeyError as err:
-                raise _unprocessable([{"loc": ["body", "base", "preset"], "type": "unknown_preset", "input": name,
-                                       "msg": str(err.args[0])}]) from None
-            try:
-                return scenario.with_overrides(overrides) if overrides else scenario
-            except KeyError as err:
-                raise _unprocessable([{"loc": ["body", "base", "overrides"], "type": "unknown_field",
-                                       "msg": f"base.overrides: {err.args[0]}"}]) from None
-            except ValidationError as err:
-                raise _unprocessable(_validation_detail(err, ["body", "base", "overrides"], "base: ")) from None
-        try:
-            return Scenario.model_validate(base)
-        except ValidationError as err:
-            raise _unprocessable(_validation_detail(err, ["body", "base"], "base: ")) from None
-
-    @api.get("/jobs", response_model=JobList, summary="recent jobs, newest first")
+    @api.get("/jobs", response_model=JobList, summary="recent jobs, newest first", responses=error_responses(400, 422))
     def list_jobs(limit: int = Query(100, ge=1, le=1000)) -> dict[str, Any]:
         return {"jobs": store.jobs(limit)}
 
@@ -437,17 +373,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise HTTPException(404, detail=f"no job {job_id!r}")
         return job
 
-    @api.get("/jobs/{job_id}", response_model=JobStatus, responses=_err(404, "no such job"),
+    @api.get("/jobs/{job_id}", response_model=JobStatus, responses=error_responses(400, 404, 422, _404="no such job"),
              summary="state, progress, per-item summaries and errors")
     def get_job(job_id: str = PathParam(max_length=64)) -> dict[str, Any]:
         return _job_or_404(job_id)
 
     @api.get("/jobs/{job_id}/results", summary="one row per item: swept values and scalar summary keys",
-             responses={200: {"description": "the table: JSON {columns, rows} (default), CSV or Parquet",
-                              "content": {"application/json": {"schema": {"type": "object"}},
-                                          CSV: {"schema": {"type": "string"}},
+             responses={200: {"model": ResultsTable, "description": "the table: JSON (default), CSV or Parquet",
+                              "content": {CSV: {"schema": {"type": "string"}},
                                           PARQUET: {"schema": {"type": "string", "format": "binary"}}}},
-                        **_err(404, "no such job")})
+                        **error_responses(400, 404, 422, _404="no such job")})
     def job_results(job_id: str = PathParam(max_length=64), fmt: Format = Query("json", alias="format")) -> Response:
         table = store.result_rows(job_id)
         if table is None:
@@ -463,8 +398,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return JSONResponse({"id": job_id, "state": state, "columns": columns, "rows": rows})
 
     @api.get("/jobs/{job_id}/items/{k}", summary="the series of one finished item",
-             responses={**SERIES_RESPONSES, **_err(404, "no such job or item"), **_err(409, "the item has not finished")})
-    def job_item(job_id: str = PathParam(max_length=64), k: int = PathParam(ge=0),
+             responses={**_series_responses("the item's series"),
+                        **error_responses(400, 404, 409, 422, _404="no such job or item",
+                                          _409="the item has not finished (the message gives its state and error)")})
+    def job_item(job_id: str = PathParam(max_length=64),
+                 k: int = PathParam(ge=0, le=MAX_ITEMS_PER_JOB - 1, description="the item, from 0"),
                  fmt: Format = Query("json", alias="format")) -> Response:
         _job_or_404(job_id, items=False)
         item = store.item(job_id, k)
@@ -480,13 +418,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         table = pq.read_table(path)
         series = {name: table.column(name).to_numpy() for name in table.column_names}
-        result = Result(scenario=Scenario.model_validate(item["scenario"]), series=series, summary=item["summary"] or {})
+        result = Result(scenario=item["scenario"], series=series, summary=item["summary"] or {})
         return _series_response(result, fmt, f"job-{job_id}-item-{k}")
 
-    @api.delete("/jobs/{job_id}", response_model=JobStatus,
-                responses={**_err(404, "no such job"), **_err(409, "the job has already ended")},
-                summary="cancel a queued or running job: its pending items do not run")
-    def cancel_job(job_id: str = PathParam(max_length=64)) -> dict[str, Any]:
+    @api.delete("/jobs/{job_id}", response_model=JobStatus | JobPurged,
+                responses=error_responses(400, 404, 409, 422, _404="no such job",
+                                          _409="cancel: the job has already ended; purge: the job has not ended"),
+                summary="cancel a queued or running job (its pending items do not run), or purge an ended one")
+    def delete_job(job_id: str = PathParam(max_length=64),
+                   purge: bool = Query(False, description="remove the ended job, its items and its files "
+                                                          "(a job still queued or running must be cancelled first)")
+                   ) -> dict[str, Any]:
+        if purge:
+            outcome = store.purge(job_id)
+            if outcome is None:
+                raise HTTPException(404, detail=f"no job {job_id!r}")
+            if outcome == "items running":
+                raise HTTPException(409, headers={"Retry-After": "2"}, detail=(
+                    f"job {job_id} is cancelled but an item is still running in a worker; purge it once that has "
+                    "finished"))
+            if isinstance(outcome, str):
+                raise HTTPException(409, detail=(
+                    f"job {job_id} is {outcome}; cancel it first (DELETE without purge), then purge it"))
+            return {**outcome, "purged": True}
         state = store.cancel(job_id)
         if state is None:
             raise HTTPException(404, detail=f"no job {job_id!r}")
@@ -496,4 +450,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return _job_or_404(job_id)
 
     app.include_router(api)
+    install_pages(app, PREFIX)
+    install_openapi(app, [Scenario, JobBatch, JobSweep], settings.max_items_per_job)
     return app

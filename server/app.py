@@ -12,9 +12,9 @@ import signal
 import sqlite3
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
-from server.settings import Settings
+from server.settings import LOOPBACK_HOSTS, Settings
 
 log = logging.getLogger("hexlab.server")
 
@@ -47,19 +47,34 @@ def _start_lab(host: str, lab_port: int, api_url: str) -> tuple[Any, str]:
     return handle, str(getattr(handle, "url", f"http://{host}:{lab_port}"))
 
 
+def allowed_hosts_for(host: str, given: Sequence[str] = ()) -> tuple[str, ...]:
+    """The ``Host`` names the REST API answers for: ``given``, else loopback names plus a specific bind address."""
+    if given:
+        return tuple(given)
+    bound = host.strip("[]").lower()
+    specific = bound not in ("", "0.0.0.0", "::") and bound not in LOOPBACK_HOSTS
+    return LOOPBACK_HOSTS + ((bound,) if specific else ())
+
+
 def serve(host: str = "127.0.0.1", port: int = 8000, lab_port: int = 8080, data_dir: Path | str = "data",
-          **settings: Any) -> None:
-    """Run REST on ``host:port`` and the live lab on ``host:lab_port`` until SIGINT/SIGTERM."""
+          allowed_hosts: Sequence[str] = (), **settings: Any) -> None:
+    """Run REST on ``host:port`` and the live lab on ``host:lab_port`` until SIGINT/SIGTERM.
+
+    The REST API answers only requests whose ``Host`` header names one of ``allowed_hosts``
+    (default: :func:`allowed_hosts_for`), against DNS rebinding.
+    """
     import uvicorn
 
     from server.api import PREFIX, create_app as _create
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s: %(name)s: %(message)s")
     data_dir = Path(data_dir)
+    hosts = allowed_hosts_for(host, allowed_hosts)
     lab, lab_text = _start_lab(host, lab_port, f"http://{_client_host(host)}:{port}{PREFIX}")
     try:
         try:
-            app = _create(Settings(data_dir=data_dir, lab_url=lab_text if lab is not None else None, **settings))
+            app = _create(Settings(data_dir=data_dir, lab_url=lab_text if lab is not None else None,
+                                   allowed_hosts=hosts, **settings))
         except (OSError, sqlite3.Error) as err:
             from hexlab.cli import CliError
 
@@ -68,6 +83,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, lab_port: int = 8080, data_
         print(f"REST API: http://{host}:{port}{PREFIX}", flush=True)
         print(f"Live lab: {lab_text}", flush=True)
         print(f"Data dir: {data_dir.resolve()}", flush=True)
+        print(f"Allowed hosts: {', '.join(hosts)}", flush=True)
         # uvicorn handles SIGINT/SIGTERM itself and re-raises the signal after a graceful stop;
         # with these handlers that re-raise is a no-op and we fall through to stopping the lab.
         previous = {sig: signal.signal(sig, lambda *_: None) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -2,8 +2,12 @@
 
 Layout of the data directory::
 
-    data_dir/jobs.sqlite                 jobs and items (WAL mode): state, progress, summaries, errors
+    data_dir/jobs.sqlite                 jobs, their scenarios and items (WAL mode): state, progress, summaries
     data_dir/jobs/<id>/item-<k>.parquet  the series of item k of job <id>
+    data_dir/space-reserve.bin           room to record failures when the disk fills (server.diskspace)
+
+A job stores each distinct scenario once (a sweep: its base) and, per item, which one and the grid
+point applied to it, so the store grows with the request, not with request × items.
 
 Durability rule: a worker writes an item's Parquet file (to a temporary name, fsync, atomic
 rename) *before* the server marks the item done in SQLite, in one transaction together with the
@@ -15,7 +19,12 @@ items that had finished.
 Job states: ``queued`` (accepted, no item started), ``running``, ``done`` (every item ran; items
 that failed carry their error), ``failed`` (every item failed), ``cancelled`` (``DELETE``; pending
 items never run), ``interrupted`` (the server stopped or died while the job was unfinished).
+A full data directory fails the job: the item that could not be written and every item not yet
+run are ``failed`` with a message saying so, finished items are kept.
 Item states: ``queued``, ``running``, ``done``, ``failed``, ``cancelled``, ``interrupted``.
+
+Worker processes die with the server, however it ends: each holds the read end of a *lifeline*
+pipe whose write end only the server has, and exits when it reads end-of-file.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import logging
 import multiprocessing
 import os
 import secrets
+import shutil
 import signal
 import sqlite3
 import threading
@@ -32,13 +42,15 @@ import time
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import partial
+from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, TypeVar
 
 from hexlab.scenario import Scenario
 from hexlab.tables import flatten_summary
+from server.diskspace import DiskGuard, is_disk_full
 
 log = logging.getLogger("hexlab.server.jobs")
 
@@ -46,6 +58,9 @@ ACTIVE = ("queued", "running")
 """Job states that count against the queue bound."""
 JOB_STATES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 ITEM_STATES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
+SCHEMA_VERSION = 1
+"""``PRAGMA user_version`` of the store; 0 is the first layout (a full scenario per item), migrated on open."""
+T = TypeVar("T")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -62,17 +77,74 @@ CREATE TABLE IF NOT EXISTS jobs (
     swept           TEXT NOT NULL,
     note            TEXT
 );
+CREATE TABLE IF NOT EXISTS scenarios (
+    job_id   TEXT NOT NULL REFERENCES jobs(id) ON DELETE CASCADE,
+    ref      INTEGER NOT NULL,
+    body     TEXT NOT NULL,
+    PRIMARY KEY (job_id, ref)
+);
 CREATE TABLE IF NOT EXISTS items (
-    job_id   TEXT NOT NULL REFERENCES jobs(id),
+    job_id   TEXT NOT NULL REFERENCES jobs(id) ON DELETE CASCADE,
     k        INTEGER NOT NULL,
     state    TEXT NOT NULL,
+    ref      INTEGER NOT NULL,
     point    TEXT NOT NULL,
-    scenario TEXT NOT NULL,
+    name     TEXT NOT NULL,
     summary  TEXT,
     error    TEXT,
     PRIMARY KEY (job_id, k)
 );
 """
+WAL_LIMIT_BYTES = 4 * 2**20
+"""The WAL file is cut back to this size after each checkpoint."""
+DISK_FULL = "the data directory is full"
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """What a job runs: its distinct scenarios, and per item the scenario and grid point applied to it.
+
+    Item ``k`` runs ``scenarios[refs[k]].with_overrides(points[k])``; ``names[k]`` is its scenario's
+    name (for the results table), ``swept`` the grid's dotted paths.
+    """
+
+    scenarios: list[Scenario]
+    refs: list[int]
+    points: list[dict[str, Any]]
+    names: list[str]
+    swept: list[str]
+    kinematics_only: bool = False
+
+    def __post_init__(self) -> None:
+        if not len(self.refs) == len(self.points) == len(self.names):
+            raise ValueError("JobSpec: refs, points and names must have one entry per item")
+        if any(not 0 <= r < len(self.scenarios) for r in self.refs):
+            raise ValueError("JobSpec: every ref must index scenarios")
+
+    @classmethod
+    def batch(cls, scenarios: list[Scenario], kinematics_only: bool = False) -> JobSpec:
+        """A list of scenarios, each stored once however often it repeats."""
+        distinct: dict[str, int] = {}
+        kept: list[Scenario] = []
+        refs = []
+        for s in scenarios:
+            key = s.model_dump_json()
+            if key not in distinct:
+                distinct[key] = len(kept)
+                kept.append(s)
+            refs.append(distinct[key])
+        return cls(kept, refs, [{} for _ in scenarios], [s.name for s in scenarios], [], kinematics_only)
+
+    @classmethod
+    def sweep(cls, base: Scenario, points: list[dict[str, Any]], names: list[str], swept: list[str],
+              kinematics_only: bool = False) -> JobSpec:
+        """A base scenario and one grid point (dotted path → value) per item."""
+        return cls([base], [0] * len(points), points, names, swept, kinematics_only)
+
+    @property
+    def total(self) -> int:
+        """Number of items."""
+        return len(self.refs)
 
 
 class QueueFull(Exception):
@@ -83,35 +155,58 @@ class JobStore:
     """Jobs and items in ``data_dir/jobs.sqlite``; item series in ``data_dir/jobs/<id>/``.
 
     Thread-safe (one connection behind a lock). Opening a store recovers from a previous process:
-    jobs still ``queued``/``running`` become ``interrupted``.
+    jobs still ``queued``/``running`` become ``interrupted``, and what their dead workers left
+    behind (half-written or late files) is removed. With a ``disk`` guard, a write that fails for
+    lack of space gives up the guard's reserve and is tried once more, so that failures can be
+    recorded on a full disk; a new job never uses the reserve.
     """
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, disk: DiskGuard | None = None) -> None:
         self.data_dir = Path(data_dir)
         self.jobs_dir = self.data_dir / "jobs"
         self.jobs_dir.mkdir(parents=True, exist_ok=True)
         self.path = self.data_dir / "jobs.sqlite"
+        self.disk = disk
         self._lock = threading.RLock()
+        fresh = not self.path.exists()
         self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
         self._db.row_factory = sqlite3.Row
+        if fresh:  # space freed by a purge goes back to the file system (only settable before any table)
+            self._db.execute("PRAGMA auto_vacuum=INCREMENTAL")
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
+        self._db.execute(f"PRAGMA journal_size_limit={WAL_LIMIT_BYTES}")
         self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(_SCHEMA)
+        self._migrate()
+        _create_tables(self._db)
+        self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
         self.recovered = self._recover()
 
     # ---- plumbing -------------------------------------------------------------------------------
-    @contextmanager
-    def _tx(self) -> Iterator[sqlite3.Connection]:
-        """One write transaction (BEGIN IMMEDIATE … COMMIT, rolled back on error)."""
+    def _write(self, fn: Callable[[sqlite3.Connection], T], use_reserve: bool = True) -> T:
+        """Run ``fn`` in one write transaction (BEGIN IMMEDIATE … COMMIT, rolled back on error).
+
+        On a full disk, with ``use_reserve``, the disk guard's reserve is given up and ``fn`` runs
+        once more; otherwise (or if that fails too) the error propagates.
+        """
+        try:
+            return self._transaction(fn)
+        except (sqlite3.Error, OSError) as err:
+            if not (use_reserve and is_disk_full(err) and self.disk is not None and self.disk.release()):
+                raise
+            return self._transaction(fn)
+
+    def _transaction(self, fn: Callable[[sqlite3.Connection], T]) -> T:
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
+                out = fn(self._db)
+                self._db.execute("COMMIT")  # may fail (a full disk): then the transaction is still open
             except BaseException:
-                self._db.execute("ROLLBACK")
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
                 raise
-            self._db.execute("COMMIT")
+            return out
 
     def _query(self, sql: str, args: tuple[Any, ...] = ()) -> list[sqlite3.Row]:
         with self._lock:
@@ -126,12 +221,61 @@ class JobStore:
         """Where the series of item ``k`` of ``job_id`` lives (the file exists once it is done)."""
         return self.jobs_dir / job_id / f"item-{k}.parquet"
 
+    def _migrate(self) -> None:
+        """Bring a store of layout 0 (a full scenario in every item row) to the current layout."""
+        version = self._db.execute("PRAGMA user_version").fetchone()[0]
+        columns = {r["name"] for r in self._db.execute("PRAGMA table_info(items)")}
+        if version >= SCHEMA_VERSION or "scenario" not in columns:
+            return
+        log.info("migrating the job store %s to layout %d (one copy of each scenario per job)", self.path, SCHEMA_VERSION)
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute("ALTER TABLE items RENAME TO items_v0")
+                _create_tables(self._db)
+                refs: dict[tuple[str, str], int] = {}
+                for r in self._db.execute("SELECT job_id, k, state, point, scenario, summary, error FROM items_v0 "
+                                          "ORDER BY job_id, k").fetchall():
+                    key = (r["job_id"], r["scenario"])
+                    if key not in refs:
+                        refs[key] = sum(1 for j, _ in refs if j == r["job_id"])
+                        self._db.execute("INSERT INTO scenarios (job_id, ref, body) VALUES (?, ?, ?)",
+                                         (r["job_id"], refs[key], r["scenario"]))
+                    name = str(json.loads(r["scenario"]).get("name", ""))
+                    self._db.execute("INSERT INTO items (job_id, k, state, ref, point, name, summary, error) "
+                                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                                     (r["job_id"], r["k"], r["state"], refs[key], r["point"], name, r["summary"],
+                                      r["error"]))
+                self._db.execute("DROP TABLE items_v0")
+                self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("PRAGMA auto_vacuum=INCREMENTAL")
+            self._db.execute("VACUUM")  # give the duplicated scenarios' pages back, and switch on auto-vacuum
+
     def _recover(self) -> list[str]:
-        """Mark jobs left queued/running by a previous process as interrupted; their ids."""
+        """Mark jobs left queued/running by a previous process as interrupted; their ids.
+
+        Also removes what dead workers of that process left: half-written ``.tmp`` files, series of
+        items that were never marked done, and the folders of jobs that are no longer stored (a
+        purge cut short).
+        """
         ids = self.interrupt_active()
-        for job_id in ids:  # half-written item files of workers that died with the previous process
-            for tmp in (self.jobs_dir / job_id).glob(".*.tmp"):
+        for job_id in ids:
+            folder = self.jobs_dir / job_id
+            for tmp in folder.glob(".*.tmp"):
                 tmp.unlink(missing_ok=True)
+            done = {int(r["k"]) for r in self._query("SELECT k FROM items WHERE job_id = ? AND state = 'done'", (job_id,))}
+            for path in folder.glob("item-*.parquet"):
+                if path.stem.removeprefix("item-").isdigit() and int(path.stem.removeprefix("item-")) not in done:
+                    path.unlink(missing_ok=True)
+        known = {str(r["id"]) for r in self._query("SELECT id FROM jobs")}
+        for folder in self.jobs_dir.iterdir():
+            if folder.is_dir() and folder.name not in known:
+                shutil.rmtree(folder, ignore_errors=True)
         return ids
 
     def _interrupt(self, db: sqlite3.Connection, job_id: str, now: float) -> None:
@@ -142,32 +286,46 @@ class JobStore:
                    (now, _interrupted_note(job), job_id))
 
     # ---- writes ---------------------------------------------------------------------------------
-    def create(self, scenarios: list[Scenario], points: list[dict[str, Any]], swept: list[str],
-               kinematics_only: bool, max_active: int) -> str:
-        """Store a new queued job; :class:`QueueFull` if ``max_active`` jobs are already active."""
+    def create(self, spec: JobSpec, max_active: int) -> str:
+        """Store a new queued job; :class:`QueueFull` if ``max_active`` jobs are already active.
+
+        A full disk raises (sqlite3.Error or OSError, see :func:`server.diskspace.is_disk_full`);
+        a new job never takes the reserve that failures are recorded with.
+        """
         job_id = secrets.token_hex(8)
-        items = [(job_id, k, "queued", json.dumps(p), s.model_dump_json())
-                 for k, (s, p) in enumerate(zip(scenarios, points, strict=True))]
-        with self._tx() as db:
+        bodies = [(job_id, ref, s.model_dump_json()) for ref, s in enumerate(spec.scenarios)]
+        items = [(job_id, k, "queued", ref, json.dumps(p), name)
+                 for k, (ref, p, name) in enumerate(zip(spec.refs, spec.points, spec.names, strict=True))]
+        (self.jobs_dir / job_id).mkdir(parents=True, exist_ok=True)
+
+        def insert(db: sqlite3.Connection) -> None:
             active = db.execute("SELECT COUNT(*) FROM jobs WHERE state IN ('queued', 'running')").fetchone()[0]
             if active >= max_active:
                 raise QueueFull(f"{active} jobs are queued or running, the limit of this server is {max_active}")
             db.execute("INSERT INTO jobs (id, state, created, total, kinematics_only, swept) "
                        "VALUES (?, 'queued', ?, ?, ?, ?)",
-                       (job_id, time.time(), len(items), int(kinematics_only), json.dumps(swept)))
-            db.executemany("INSERT INTO items (job_id, k, state, point, scenario) VALUES (?, ?, ?, ?, ?)", items)
-        (self.jobs_dir / job_id).mkdir(parents=True, exist_ok=True)
+                       (job_id, time.time(), len(items), int(spec.kinematics_only), json.dumps(spec.swept)))
+            db.executemany("INSERT INTO scenarios (job_id, ref, body) VALUES (?, ?, ?)", bodies)
+            db.executemany("INSERT INTO items (job_id, k, state, ref, point, name) VALUES (?, ?, ?, ?, ?, ?)", items)
+
+        try:
+            self._write(insert, use_reserve=False)
+        except BaseException:
+            shutil.rmtree(self.jobs_dir / job_id, ignore_errors=True)
+            raise
         return job_id
 
     def start_item(self, job_id: str, k: int) -> bool:
         """Mark item ``k`` running (and its job, if it was queued); False if it is no longer queued."""
-        with self._tx() as db:
+        def start(db: sqlite3.Connection) -> bool:
             changed = db.execute("UPDATE items SET state = 'running' WHERE job_id = ? AND k = ? AND state = 'queued'",
                                  (job_id, k)).rowcount
             if changed:
                 db.execute("UPDATE jobs SET state = 'running', started = ? WHERE id = ? AND state = 'queued'",
                            (time.time(), job_id))
-        return bool(changed)
+            return bool(changed)
+
+        return self._write(start)
 
     def finish_item(self, job_id: str, k: int, summary: dict[str, Any] | None, error: str | None) -> None:
         """Record item ``k`` as done (``summary``; its file is already written) or failed (``error``).
@@ -176,7 +334,8 @@ class JobStore:
         job's last item, the job's final state.
         """
         ok = error is None
-        with self._tx() as db:
+
+        def finish(db: sqlite3.Connection) -> None:
             changed = db.execute(
                 "UPDATE items SET state = ?, summary = ?, error = ? WHERE job_id = ? AND k = ? "
                 "AND state IN ('running', 'queued', 'interrupted', 'cancelled')",
@@ -193,17 +352,40 @@ class JobStore:
                 # an item that finished during shutdown: keep the note's count in step
                 db.execute("UPDATE jobs SET note = ? WHERE id = ?", (_interrupted_note(job), job_id))
 
+        self._write(finish)
+
+    def fail_job(self, job_id: str, k: int | None, error: str, reason: str) -> None:
+        """End a job as ``failed`` for ``reason`` (a full disk): item ``k`` (if any) fails with ``error``,
+        its items not yet run fail as not run, finished ones are kept; ``note`` says why."""
+        def fail(db: sqlite3.Connection) -> None:
+            if k is not None:
+                changed = db.execute("UPDATE items SET state = 'failed', summary = NULL, error = ? "
+                                     "WHERE job_id = ? AND k = ? AND state IN ('queued', 'running')",
+                                     (error, job_id, k)).rowcount
+                db.execute("UPDATE jobs SET failed = failed + ? WHERE id = ?", (changed, job_id))
+            rest = db.execute("UPDATE items SET state = 'failed', error = ? WHERE job_id = ? AND state = 'queued'",
+                              (f"not run: {reason}", job_id)).rowcount
+            db.execute("UPDATE jobs SET failed = failed + ? WHERE id = ?", (rest, job_id))
+            job = db.execute("SELECT state, done, failed, total FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if job is not None and job["state"] in ACTIVE:
+                db.execute("UPDATE jobs SET state = 'failed', finished = ?, note = ? WHERE id = ?",
+                           (time.time(), f"failed: {reason}; {job['done']} of {job['total']} items finished", job_id))
+
+        self._write(fail)
+
     def release_item(self, job_id: str, k: int) -> None:
         """An item that was handed to a worker but did not run (cancelled or shut down)."""
-        with self._tx() as db:
+        def release(db: sqlite3.Connection) -> None:
             job = db.execute("SELECT state FROM jobs WHERE id = ?", (job_id,)).fetchone()
             state = "cancelled" if job is not None and job["state"] == "cancelled" else "interrupted"
             db.execute("UPDATE items SET state = ? WHERE job_id = ? AND k = ? AND state IN ('queued', 'running')",
                        (state, job_id, k))
 
+        self._write(release)
+
     def cancel(self, job_id: str) -> str | None:
         """Cancel a queued or running job (pending items will not run); its state, None if unknown."""
-        with self._tx() as db:
+        def cancel(db: sqlite3.Connection) -> str | None:
             job = db.execute("SELECT state FROM jobs WHERE id = ?", (job_id,)).fetchone()
             if job is None:
                 return None
@@ -214,14 +396,57 @@ class JobStore:
                 return "cancelled"
             return str(job["state"])
 
+        return self._write(cancel)
+
+    def purge(self, job_id: str) -> dict[str, Any] | str | None:
+        """Remove an ended job, its items and its files.
+
+        Returns ``{"id", "files", "bytes"}`` (what was removed), the job's state if it cannot be
+        purged (``queued``/``running``, or ``"items running"`` while a cancelled job still has an
+        item in a worker), or None if the job is unknown. The rows go first, in one transaction;
+        a folder left by a crash in between is removed when the store is next opened.
+        """
+        def delete(db: sqlite3.Connection) -> str | None:
+            job = db.execute("SELECT state FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if job is None:
+                return None
+            if job["state"] in ACTIVE:
+                return str(job["state"])
+            if db.execute("SELECT 1 FROM items WHERE job_id = ? AND state = 'running' LIMIT 1", (job_id,)).fetchone():
+                return "items running"
+            db.execute("DELETE FROM items WHERE job_id = ?", (job_id,))
+            db.execute("DELETE FROM scenarios WHERE job_id = ?", (job_id,))
+            db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+            return "purged"
+
+        outcome = self._write(delete)
+        if outcome != "purged":
+            return outcome
+        folder = self.jobs_dir / job_id
+        files = [p for p in folder.rglob("*") if p.is_file()] if folder.is_dir() else []
+        size = sum(p.stat().st_size for p in files)
+        shutil.rmtree(folder, ignore_errors=True)
+        with self._lock:  # give the freed pages back to the file system now, WAL included
+            try:
+                self._db.executescript("PRAGMA incremental_vacuum;")  # stepped to the end, as execute() would not
+                self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
+            except sqlite3.Error as err:
+                log.warning("purge of job %s: could not compact the store: %s", job_id, err)
+        if self.disk is not None:
+            self.disk.restore()
+        return {"id": job_id, "files": len(files), "bytes": size}
+
     def interrupt_active(self) -> list[str]:
         """Mark every queued/running job interrupted (server shutdown); their ids."""
         now = time.time()
-        with self._tx() as db:
+
+        def interrupt(db: sqlite3.Connection) -> list[str]:
             rows = db.execute("SELECT id FROM jobs WHERE state IN ('queued', 'running')").fetchall()
             for row in rows:
                 self._interrupt(db, row["id"], now)
-        return [r["id"] for r in rows]
+            return [r["id"] for r in rows]
+
+        return self._write(interrupt)
 
     # ---- reads ----------------------------------------------------------------------------------
     def active_count(self) -> int:
@@ -248,20 +473,35 @@ class JobStore:
         rows = self._query("SELECT state FROM jobs WHERE id = ?", (job_id,))
         return str(rows[0]["state"]) if rows else None
 
-    def queued_items(self, job_id: str) -> list[tuple[int, str, bool]]:
-        """``(k, scenario JSON, kinematics_only)`` of the job's items still queued, in order."""
-        rows = self._query("SELECT i.k, i.scenario, j.kinematics_only FROM items i JOIN jobs j ON j.id = i.job_id "
+    def queued_items(self, job_id: str) -> list[tuple[int, str, dict[str, Any], bool]]:
+        """``(k, scenario JSON, grid point, kinematics_only)`` of the job's items still queued, in order.
+
+        The item runs the scenario with the point applied; items of one scenario share its string.
+        """
+        bodies = {int(r["ref"]): str(r["body"]) for r in self._query(
+            "SELECT ref, body FROM scenarios WHERE job_id = ?", (job_id,))}
+        rows = self._query("SELECT i.k, i.ref, i.point, j.kinematics_only FROM items i JOIN jobs j ON j.id = i.job_id "
                            "WHERE i.job_id = ? AND i.state = 'queued' ORDER BY i.k", (job_id,))
-        return [(int(r["k"]), str(r["scenario"]), bool(r["kinematics_only"])) for r in rows]
+        return [(int(r["k"]), bodies[int(r["ref"])], json.loads(r["point"]), bool(r["kinematics_only"])) for r in rows]
 
     def item(self, job_id: str, k: int) -> dict[str, Any] | None:
-        """Item ``k`` with its scenario JSON, or None."""
-        rows = self._query("SELECT * FROM items WHERE job_id = ? AND k = ?", (job_id, k))
+        """Item ``k`` with its full scenario (a :class:`Scenario`), or None."""
+        rows = self._query("SELECT i.*, s.body FROM items i JOIN scenarios s ON s.job_id = i.job_id AND s.ref = i.ref "
+                           "WHERE i.job_id = ? AND i.k = ?", (job_id, k))
         if not rows:
             return None
         out = _item_dict(rows[0])
-        out["scenario"] = json.loads(rows[0]["scenario"])
+        out["scenario"] = item_scenario(str(rows[0]["body"]), out["point"])
         return out
+
+    def usage(self, job_id: str) -> dict[str, int]:
+        """Bytes the job takes in the database (its scenarios and items) and in its folder."""
+        stored = self._query("SELECT (SELECT COALESCE(SUM(LENGTH(body)), 0) FROM scenarios WHERE job_id = ?) + "
+                             "(SELECT COALESCE(SUM(LENGTH(point) + LENGTH(name) + COALESCE(LENGTH(summary), 0) + "
+                             "COALESCE(LENGTH(error), 0)), 0) FROM items WHERE job_id = ?)", (job_id, job_id))
+        folder = self.jobs_dir / job_id
+        files = sum(p.stat().st_size for p in folder.iterdir() if p.is_file()) if folder.is_dir() else 0
+        return {"rows": int(stored[0][0]), "files": files}
 
     def result_rows(self, job_id: str) -> tuple[list[str], list[dict[str, Any]]] | None:
         """The results table of a job: column names and one row per item, or None if unknown.
@@ -273,7 +513,7 @@ class JobStore:
         job = self.job(job_id, items=False)
         if job is None:
             return None
-        rows_db = self._query("SELECT k, state, point, scenario, summary, error FROM items WHERE job_id = ? ORDER BY k",
+        rows_db = self._query("SELECT k, state, point, name, summary, error FROM items WHERE job_id = ? ORDER BY k",
                               (job_id,))
         swept = list(job["swept"])
         columns = ["item", "state", *swept, "name"]
@@ -283,7 +523,7 @@ class JobStore:
             point = json.loads(r["point"])
             row: dict[str, Any] = {"item": int(r["k"]), "state": r["state"]}
             row.update({p: point.get(p) for p in swept})
-            row["name"] = json.loads(r["scenario"]).get("name")
+            row["name"] = r["name"]
             for key, value in flatten_summary(json.loads(r["summary"]) if r["summary"] else {}).items():
                 if key not in summary_cols:
                     summary_cols.append(key)
@@ -292,6 +532,20 @@ class JobStore:
             rows.append(row)
         columns += [c for c in summary_cols if c not in columns] + ["error"]
         return columns, [{c: row.get(c) for c in columns} for row in rows]
+
+
+def _create_tables(db: sqlite3.Connection) -> None:
+    """The tables of :data:`_SCHEMA` that do not exist yet, one statement at a time (inside or outside
+    a transaction: ``executescript`` would commit one that is open)."""
+    for statement in _SCHEMA.split(";"):
+        if statement.strip():
+            db.execute(statement)
+
+
+def item_scenario(body: str, point: dict[str, Any]) -> Scenario:
+    """The scenario an item runs: the stored scenario JSON with the item's grid point applied."""
+    scenario = Scenario.model_validate_json(body)
+    return scenario.with_overrides(point) if point else scenario
 
 
 def _interrupted_note(job: sqlite3.Row) -> str:
@@ -324,42 +578,75 @@ def _item_dict(row: sqlite3.Row) -> dict[str, Any]:
 
 
 # ---- worker side --------------------------------------------------------------------------------
-def _init_worker() -> None:
-    """Worker start-up: leave Ctrl-C to the server (it stops the pool), load the engine once."""
+def _init_worker(lifeline: Connection | None = None) -> None:
+    """Worker start-up: leave Ctrl-C to the server (it stops the pool), die with the server, load the engine once."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if lifeline is not None:
+        threading.Thread(target=_watch_lifeline, args=(lifeline,), name="hexlab-lifeline", daemon=True).start()
     import hexlab.pipeline  # noqa: F401
     import hexlab.simulate  # noqa: F401
 
 
-def run_item(scenario_json: str, kinematics_only: bool, path: str) -> dict[str, Any]:
+def _watch_lifeline(lifeline: Connection) -> None:
+    """Block on the lifeline; at end-of-file the server is gone (killed, crashed or stopped): exit at once.
+
+    The server never writes to the pipe, and only it holds the write end, so the read returns only
+    when every copy of that end is closed, which the kernel does when the server process dies.
+    The item being computed is dropped unwritten: the restarted server marks it interrupted.
+    """
+    try:
+        while True:
+            lifeline.recv_bytes()
+    except (EOFError, OSError):
+        pass
+    os._exit(0)
+
+
+def run_item(scenario_json: str, point: dict[str, Any], kinematics_only: bool, path: str) -> dict[str, Any]:
     """Run one job item in a worker process; write its series to ``path`` (atomically, fsynced).
 
-    Returns ``{"summary": …}`` or, for a request the engine rejects (an unreachable foothold, an
-    inconsistent terrain), ``{"error": message}``. Anything else propagates as a bug.
+    The item's scenario is ``scenario_json`` with the grid ``point`` applied. Returns
+    ``{"summary": …}``; for a request the engine rejects (an unreachable foothold, an inconsistent
+    terrain) ``{"error": message}``; when the disk is full ``{"error": message, "disk_full": True,
+    "needed": bytes}`` (no file is left behind). Anything else propagates as a bug.
     """
     from hexlab.kinematics import UnreachableFootError
     from hexlab.simulate import simulate
 
-    scenario = Scenario.model_validate_json(scenario_json)
+    scenario = item_scenario(scenario_json, point)
     try:
         result = simulate(scenario, kinematics_only=kinematics_only)
     except UnreachableFootError as err:
         return {"error": str(err)}
     except ValueError as err:
         return {"error": f"the scenario cannot be simulated: {err}"}
-    write_atomic(Path(path), result.to_parquet())
+    data = result.to_parquet()
+    try:
+        write_atomic(Path(path), data)
+    except OSError as err:
+        if not is_disk_full(err):
+            raise
+        return {"error": f"disk full: the series ({len(data)} bytes) could not be written ({err.strerror}); free "
+                         "space in the data directory and submit the item again", "disk_full": True, "needed": len(data)}
     return {"summary": result.summary}
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that the file is either absent or complete, and on disk."""
+    """Write ``data`` to ``path`` so that the file is either absent or complete, and on disk.
+
+    On any failure (a full disk) the temporary file is removed and the error propagates.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -374,15 +661,21 @@ class JobRunner:
     A dispatcher thread hands out at most ``workers`` items at a time, so a cancelled job's
     pending items are never started. Worker processes come from a ``forkserver`` (a clean
     single-threaded process that has preloaded the engine) or from ``spawn``; never ``fork`` from
-    this multi-threaded server.
+    this multi-threaded server. Every worker watches a lifeline pipe and exits when the server is
+    gone; the forkserver, whose children hold its own lifeline, then ends too.
+
+    With a ``disk`` guard, an item is not started while the data directory is short of space, and
+    a full disk (reported by a worker, or met by a store write) fails the job with a message.
     """
 
     def __init__(self, store: JobStore, workers: int = 2, start_method: str = "forkserver",
-                 shutdown_grace_s: float = 5.0) -> None:
+                 shutdown_grace_s: float = 5.0, disk: DiskGuard | None = None) -> None:
         self.store = store
         self.workers = workers
         self.start_method = start_method
         self.shutdown_grace_s = shutdown_grace_s
+        self.disk = disk
+        self._lifeline: tuple[Connection, Connection] | None = None  # (read end for workers, write end kept here)
         self._pool: ProcessPoolExecutor | None = None
         self._pool_lock = threading.Lock()
         self._slots = threading.Semaphore(workers)
@@ -444,17 +737,22 @@ class JobRunner:
             log.info("shutdown: jobs %s interrupted", ", ".join(interrupted))
         with self._pool_lock:
             pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        processes = list(getattr(pool, "_processes", {}).values())  # to terminate stragglers
-        pool.shutdown(wait=False, cancel_futures=True)
-        deadline = time.monotonic() + self.shutdown_grace_s
-        for proc in processes:
-            proc.join(timeout=max(0.0, deadline - time.monotonic()))
-        for proc in processes:
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=2)
+        try:
+            if pool is not None:
+                processes = list(getattr(pool, "_processes", {}).values())  # to terminate stragglers
+                pool.shutdown(wait=False, cancel_futures=True)
+                deadline = time.monotonic() + self.shutdown_grace_s
+                for proc in processes:
+                    proc.join(timeout=max(0.0, deadline - time.monotonic()))
+                for proc in processes:
+                    if proc.is_alive():
+                        proc.terminate()
+                        proc.join(timeout=2)
+        finally:
+            if self._lifeline is not None:  # any worker still alive reads end-of-file and exits
+                for end in self._lifeline:
+                    end.close()
+                self._lifeline = None
 
     # ---- dispatcher -----------------------------------------------------------------------------
     def _get_pool(self) -> ProcessPoolExecutor:
@@ -465,7 +763,10 @@ class JobRunner:
                 ctx = multiprocessing.get_context(self.start_method)
                 if self.start_method == "forkserver":
                     ctx.set_forkserver_preload(["hexlab.simulate", "hexlab.pipeline", "server.jobs"])
-                self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+                if self._lifeline is None:
+                    self._lifeline = ctx.Pipe(duplex=False)
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
+                                                 initargs=(self._lifeline[0],))
             return self._pool
 
     def _discard_pool(self, pool: ProcessPoolExecutor) -> None:
@@ -487,14 +788,19 @@ class JobRunner:
                 return
             try:
                 self._run_job(job_id)
-            except Exception:  # the dispatcher must survive anything
+            except Exception as err:  # the dispatcher must survive anything, and the job must end
                 log.exception("dispatching job %s failed", job_id)
+                reason = DISK_FULL if is_disk_full(err) else f"internal error: {type(err).__name__}: {err}"
+                try:
+                    self.store.fail_job(job_id, None, reason, reason)
+                except Exception:
+                    log.exception("could not mark job %s failed", job_id)
             with self._cond:
                 if self._queue and self._queue[0] == job_id:
                     self._queue.popleft()
 
     def _run_job(self, job_id: str) -> None:
-        for k, scenario_json, kinematics_only in self.store.queued_items(job_id):
+        for k, scenario_json, point, kinematics_only in self.store.queued_items(job_id):
             while not self._slots.acquire(timeout=0.2):
                 if self._stopping:
                     return
@@ -502,6 +808,12 @@ class JobRunner:
                 if self._stopping:
                     self._slots.release()
                     return
+            shortage = None if self.disk is None or self._stopping else self.disk.shortage()
+            if shortage is not None:  # no room for the series: the job ends here
+                self._slots.release()
+                log.error("job %s: %s", job_id, shortage)
+                self.store.fail_job(job_id, None, shortage, shortage)
+                return
             if self._stopping or not self.store.start_item(job_id, k):  # cancelled meanwhile
                 self._slots.release()
                 if self._stopping or self.store.state(job_id) not in ACTIVE:
@@ -510,7 +822,7 @@ class JobRunner:
             path = str(self.store.item_path(job_id, k))
             try:
                 pool = self._get_pool()
-                fut = pool.submit(run_item, scenario_json, kinematics_only, path)
+                fut = pool.submit(run_item, scenario_json, point, kinematics_only, path)
             except Exception as err:  # pool broken or shut down between checks
                 self._slots.release()
                 if self._stopping:
@@ -524,7 +836,6 @@ class JobRunner:
 
     def _finished(self, job_id: str, k: int, pool: ProcessPoolExecutor, fut: Future[Any]) -> None:
         self._futures.pop(fut, None)
-        self._slots.release()
         try:
             if fut.cancelled():
                 self.store.release_item(job_id, k)
@@ -532,7 +843,13 @@ class JobRunner:
             err = fut.exception()
             if err is None:
                 outcome = fut.result()
-                self.store.finish_item(job_id, k, outcome.get("summary"), outcome.get("error"))
+                if outcome.get("disk_full"):
+                    log.error("item %d of job %s: %s", k, job_id, outcome["error"])
+                    if self.disk is not None:
+                        self.disk.mark_full(int(outcome.get("needed", 0)))
+                    self.store.fail_job(job_id, k, outcome["error"], DISK_FULL)
+                else:
+                    self.store.finish_item(job_id, k, outcome.get("summary"), outcome.get("error"))
             elif self._stopping:
                 self.store.release_item(job_id, k)
             elif isinstance(err, BrokenProcessPool):
@@ -542,5 +859,12 @@ class JobRunner:
             else:
                 log.error("item %d of job %s raised", k, job_id, exc_info=err)
                 self.store.finish_item(job_id, k, None, f"internal error: {type(err).__name__}: {err}")
-        except Exception:
+        except Exception as err:
             log.exception("recording item %d of job %s failed", k, job_id)
+            if is_disk_full(err):  # even the reserve did not make room: end the job as best we can
+                try:
+                    self.store.fail_job(job_id, k, f"disk full: {err}", DISK_FULL)
+                except Exception:
+                    log.exception("could not mark job %s failed", job_id)
+        finally:  # only now may the dispatcher start the next item: it sees what this one did to the job
+            self._slots.release()

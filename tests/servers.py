@@ -23,17 +23,41 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server(data_dir: Path, capture: bool = False) -> tuple[subprocess.Popen[str], str]:
-    """``hexlab serve`` on free ports in its own process group, once ``/health`` answers.
+def peak_rss_bytes(pid: int) -> int:
+    """The peak resident memory of process ``pid`` so far (``VmHWM``), in bytes."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    raise AssertionError(f"no VmHWM for process {pid}")
+
+
+def session_processes(sid: int) -> list[tuple[int, str]]:
+    """``(pid, command line)`` of the live (not zombie) processes of session ``sid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[3]) == sid and fields[0] != "Z":
+                found.append((int(entry.name), (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()[:120]))
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            continue
+    return found
+
+
+def start_server(data_dir: Path, capture: bool = False, extra: list[str] | None = None) -> tuple[subprocess.Popen[str], str]:
+    """``hexlab serve`` on free ports in its own process group (and session), once ``/health`` answers.
 
     Returns the process and its origin ``http://127.0.0.1:PORT``. With ``capture`` its output
-    is kept on ``proc.stdout`` (for error messages); otherwise it is discarded.
+    is kept on ``proc.stdout`` (for error messages); otherwise it is discarded. ``extra``: more
+    ``serve`` options.
     """
     port, lab_port = free_port(), free_port()
     out = subprocess.PIPE if capture else subprocess.DEVNULL
     proc = subprocess.Popen(
         [sys.executable, "-m", "hexlab.cli", "serve", "--port", str(port), "--lab-port", str(lab_port),
-         "--data-dir", str(data_dir)],
+         "--data-dir", str(data_dir), *(extra or [])],
         cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, text=True, start_new_session=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"})
     origin = f"http://127.0.0.1:{port}"

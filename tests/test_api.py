@@ -28,6 +28,8 @@ from server.settings import Settings
 from tests.servers import start_server
 
 API = "/api/v1"
+LOCAL = "http://127.0.0.1"
+"""TestClient's base URL: the server answers only for loopback host names by default."""
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {"name": "small", "time_step": 0.05, "gait": {"cycles": 1}}
 """A run of 43 steps (tripod-flat's gait, one cycle, h = 0.05 s): tens of milliseconds."""
@@ -40,7 +42,7 @@ TOO_LONG = {"time_step": 0.002, "gait": {"cycles": 6}}  # > 4000 steps
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("api-data"), workers=1))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOCAL) as c:
         yield c
 
 
@@ -211,7 +213,7 @@ def test_job_validation_names_item_field_value_and_limit(client: TestClient) -> 
 
 def test_job_limits_items_422_and_steps_413(tmp_path: Path) -> None:
     app = create_app(Settings(data_dir=tmp_path, max_items_per_job=4, max_job_steps=100))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOCAL) as c:
         r = c.post(f"{API}/jobs", json={"base": SMALL, "grid": {"motion.speed": [0.05, 0.1, 0.15], "gait.stroke": [0.05, 0.08]}})
         assert r.status_code == 422
         assert "6 points" in r.json()["detail"][0]["msg"] and "4" in r.json()["detail"][0]["msg"]
@@ -222,7 +224,7 @@ def test_job_limits_items_422_and_steps_413(tmp_path: Path) -> None:
 
 def test_queue_bound_429_and_cancel(tmp_path: Path) -> None:
     app = create_app(Settings(data_dir=tmp_path, max_queue=1, workers=1))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOCAL) as c:
         app.state.runner.pause()  # hold the workers: the first job stays queued
         first = c.post(f"{API}/jobs", json={"base": SMALL, "grid": {"motion.speed": [0.05, 0.1]}})
         assert first.status_code == 202
@@ -319,7 +321,8 @@ def test_dockerfile_and_compose_sanity() -> None:
 _FUZZ_DIR = tempfile.mkdtemp(prefix="hexlab-fuzz-")
 atexit.register(shutil.rmtree, _FUZZ_DIR, ignore_errors=True)
 _fuzz_app = create_app(Settings(data_dir=Path(_FUZZ_DIR), max_sync_steps=400, max_job_steps=60,
-                                max_items_per_job=3, max_queue=2, workers=1))
+                                max_items_per_job=3, max_queue=2, workers=1,
+                                allowed_hosts=("127.0.0.1", "testserver")))  # schemathesis' ASGI host
 _fuzz_app.state.runner.pause()
 fuzz = schemathesis.openapi.from_asgi(f"{API}/openapi.json", _fuzz_app)
 

@@ -20,9 +20,11 @@ from fastapi.testclient import TestClient
 from hexlab import presets
 from hexlab.scenario import Scenario
 from server.api import create_app
-from server.jobs import JobStore, write_atomic
+from server.jobs import JobSpec, JobStore, write_atomic
 from server.settings import Settings
 from tests.servers import API, start_server
+
+LOCAL = "http://127.0.0.1"
 
 BASE = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
 SPEEDS = [0.05, 0.1, 0.15]
@@ -32,7 +34,7 @@ DUTY = [0.5, 0.75, 0.8]
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("jobs-data"), workers=2))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOCAL) as c:
         yield c
 
 
@@ -114,16 +116,17 @@ def test_failed_item_is_reported_and_the_rest_runs(client: TestClient) -> None:
 def test_new_store_marks_unfinished_jobs_interrupted_and_keeps_results(tmp_path: Path) -> None:
     store = JobStore(tmp_path)
     scenario = Scenario()
-    finished = store.create([scenario], [{}], [], False, max_active=8)
+    finished = store.create(JobSpec.batch([scenario]), max_active=8)
     assert store.start_item(finished, 0)
     write_atomic(store.item_path(finished, 0), b"series")
     store.finish_item(finished, 0, {"feasible": True}, None)
-    unfinished = store.create([scenario] * 3, [{"gait.cycles": c} for c in (1, 2, 3)], ["gait.cycles"], False, 8)
+    points = [{"gait.cycles": c} for c in (1, 2, 3)]
+    unfinished = store.create(JobSpec.sweep(scenario, points, ["custom"] * 3, ["gait.cycles"]), 8)
     store.start_item(unfinished, 0)
     write_atomic(store.item_path(unfinished, 0), b"series 0")
     store.finish_item(unfinished, 0, {"feasible": True}, None)
     store.start_item(unfinished, 1)  # the process dies here
-    queued = store.create([scenario], [{}], [], False, 8)
+    queued = store.create(JobSpec.batch([scenario]), 8)
 
     again = JobStore(tmp_path)
     assert sorted(again.recovered) == sorted([unfinished, queued])
@@ -142,7 +145,7 @@ def test_shutdown_interrupts_a_running_job(tmp_path: Path) -> None:
     slow = {"base": {"preset": "tripod-flat", "overrides": {"gait.cycles": 2, "time_step": 0.002}},
             "grid": {"motion.speed": [0.08, 0.1, 0.12, 0.14]}}
     app = create_app(Settings(data_dir=tmp_path, workers=1, shutdown_grace_s=0.0))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOCAL) as c:
         job_id = c.post(f"{API}/jobs", json=slow).json()["id"]
         wait(c, job_id, until=lambda s: s["state"] == "running")
     status = JobStore(tmp_path).job(job_id)

@@ -40,10 +40,10 @@ from hexlab import presets
 from hexlab.results import Result, json_safe
 from hexlab.scenario import Scenario
 from hexlab.tables import table_csv, table_parquet
-from server.bodies import JobBatch, JobSweep, parse_job, parse_scenario
+from server.bodies import JobBatch, JobSweep, PresetBase, override_schemas, parse_job, parse_scenario
 from server.diskspace import DiskGuard, is_disk_full
 from server.docs import install_openapi, install_pages, json_body, ref
-from server.errors import error_responses, format_request_errors, unprocessable
+from server.errors import ErrorMessage, ValidationErrors, error_responses, format_request_errors, unprocessable
 from server.guards import BodyLimit, HostGuard
 from server.jobs import JOB_STATES, JobRunner, JobSpec, JobStore, QueueFull
 from server.responses import JobPurged, JsonSchema, ResultsTable, SeriesResult, Summary
@@ -52,6 +52,15 @@ from server.settings import MAX_ITEMS_PER_JOB, Settings
 log = logging.getLogger("hexlab.server.api")
 
 PREFIX = "/api/v1"
+DESCRIPTION = """The REST API of hexlab, a gait lab for six-legged robots: the scenario schema, presets,
+one-shot runs (`POST /simulate`) and batch jobs (`POST /jobs`), which run in worker processes and
+are kept in a durable store.
+
+Errors are JSON. Invalid input is **422** `{"detail": [{"loc", "msg", "type", ...}]}`, each `msg`
+naming the field, the value and the limit; any other error is `{"detail": "..."}`: 400 (a `Host`
+header this server does not serve), 404, 405 (with `Allow`), 409, 413 (a body over
+`limits.max_body_bytes` or a run with too many time steps), 429 (queue full), 507 (the data
+directory is full). The limits of a running server are in `GET /health`."""
 PARQUET = "application/vnd.apache.parquet"
 CSV = "text/csv"
 Format = Literal["json", "csv", "parquet"]
@@ -205,7 +214,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="hexlab REST API",
         version=versions["hexlab"] or "0",
-        description=__doc__,
+        description=DESCRIPTION,
         openapi_url=f"{PREFIX}/openapi.json",
         docs_url=None,
         redoc_url=None,
@@ -451,5 +460,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(api)
     install_pages(app, PREFIX)
-    install_openapi(app, [Scenario, JobBatch, JobSweep], settings.max_items_per_job)
+    install_openapi(app, [Scenario, JobBatch, JobSweep], settings.max_items_per_job,
+                    [Health, JobAccepted, JobStatus, JobPurged, SeriesResult, ResultsTable, JsonSchema, Summary,
+                     ErrorMessage, ValidationErrors, JobBatch, JobSweep, PresetBase], override_schemas)
     return app

@@ -7,8 +7,13 @@ the parsed JSON before any scenario is validated, so a body of a million ``{}`` 
 parse, not a million validations. Every failure is an HTTP error whose message names the field,
 the value and the limit: 422 for invalid input, 413 for too many time steps.
 
+Values are checked as JSON Schema types them, as the OpenAPI description publishes them: no
+coercion (``false`` or ``"0.1"`` is not a number, ``0`` is not a boolean), but an integral
+number such as ``2.0`` is an integer.
+
 The models here (:class:`JobBatch`, :class:`JobSweep`) are what the OpenAPI description
-publishes for ``POST /jobs``: a body is exactly one of the two.
+publishes for ``POST /jobs``: a body is exactly one of the two; :func:`override_schemas` gives
+the schema of the value at each dotted path (for the sweep grid and a preset's overrides).
 """
 
 from __future__ import annotations
@@ -89,6 +94,17 @@ def parse_json(raw: bytes) -> Any:
         raise invalid(["body"], f"the body is not valid JSON (UTF-8): {text}", "json_invalid") from None
 
 
+def integral(value: Any) -> Any:
+    """``value`` with every integral float made an int (JSON Schema: 2.0 is an integer), at any depth."""
+    if isinstance(value, float):
+        return int(value) if value.is_integer() else value
+    if isinstance(value, list):
+        return [integral(v) for v in value]
+    if isinstance(value, dict):
+        return {k: integral(v) for k, v in value.items()}
+    return value
+
+
 def _object(raw: bytes) -> dict[str, Any]:
     value = parse_json(raw)
     if not isinstance(value, dict):
@@ -99,11 +115,60 @@ def _object(raw: bytes) -> dict[str, Any]:
 
 def parse_scenario(raw: bytes) -> Scenario:
     """The scenario of a ``POST /simulate`` body (fields left out take their defaults)."""
-    data = _object(raw)
+    data = integral(_object(raw))
     try:
-        return Scenario.model_validate(data)
+        return Scenario.model_validate(data, strict=True)
     except ValidationError as err:
         raise unprocessable(body_errors(err)) from None
+
+
+def with_point(base: Scenario, point: dict[str, Any]) -> Scenario:
+    """``base`` with the values of ``point`` (dotted path → value) set, validated strictly.
+
+    Unknown paths raise KeyError with the message of :meth:`Scenario.with_overrides`.
+    """
+    if not point:
+        return base
+    data = base.model_dump()
+    for path, value in point.items():
+        node = data
+        keys = path.split(".")
+        for key in keys[:-1]:
+            if not isinstance(node.get(key), dict):
+                raise KeyError(f"{path}: {key!r} is not a section of the scenario")
+            node = node[key]
+        if keys[-1] not in node:
+            raise KeyError(f"{path}: no field {keys[-1]!r} (fields: {', '.join(sorted(node))})")
+        node[keys[-1]] = value
+    return Scenario.model_validate(data, strict=True)
+
+
+def override_schemas(scenario_schema: dict[str, Any], ref_prefix: str) -> dict[str, dict[str, Any]]:
+    """The JSON schema of the value at each dotted path of a scenario (its fields, and the fields of its
+    sections at any depth), with ``$ref`` s pointing to ``ref_prefix + name``."""
+    defs = scenario_schema.get("$defs", {})
+
+    def rewrite(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {k: (ref_prefix + v.rsplit("/", 1)[-1] if k == "$ref" and isinstance(v, str) else rewrite(v))
+                    for k, v in node.items()}
+        if isinstance(node, list):
+            return [rewrite(v) for v in node]
+        return node
+
+    out: dict[str, dict[str, Any]] = {}
+
+    def walk(properties: dict[str, Any], prefix: str) -> None:
+        for name, field in properties.items():
+            target = field.get("$ref", "").rsplit("/", 1)[-1]
+            section = defs.get(target) if target and "properties" in defs.get(target, {}) and name != "heightmap" else None
+            if section is not None:
+                walk(section["properties"], f"{prefix}{name}.")
+            else:
+                out[prefix + name] = rewrite({k: v for k, v in field.items() if k not in ("default", "title")})
+
+    walk(scenario_schema["properties"], "")
+    return out
 
 
 def parse_job(raw: bytes, settings: Settings) -> JobSpec:
@@ -138,7 +203,7 @@ def _batch(data: dict[str, Any], limit: int) -> tuple[JobSpec, list[int]]:
         if len(scenarios) > limit:
             raise _too_many(["body", "scenarios"], f"scenarios has {len(scenarios)} items", limit)
     try:
-        request = JobBatch.model_validate(data)
+        request = JobBatch.model_validate(integral(data), strict=True)
     except ValidationError as err:
         raise unprocessable(body_errors(err)) from None
     return JobSpec.batch(list(request.scenarios), request.kinematics_only), [s.steps for s in request.scenarios]
@@ -152,14 +217,14 @@ def _sweep(data: dict[str, Any], limit: int) -> tuple[JobSpec, list[int]]:
             sizes = " × ".join(str(len(v)) for v in grid.values())
             raise _too_many(["body", "grid"], f"the grid has {total} points ({sizes})", limit)
     try:
-        request = _SweepBody.model_validate(data)
+        request = _SweepBody.model_validate(integral(data), strict=True)
     except ValidationError as err:
         raise unprocessable(body_errors(err)) from None
     base = _base_scenario(request.base)
     errors = []
     for path, values in request.grid.items():
         try:
-            base.with_overrides({path: values[0]})
+            with_point(base, {path: values[0]})
         except KeyError as err:
             errors.append({"loc": ["body", "grid", path], "type": "unknown_field", "msg": f"grid: {err.args[0]}"})
         except ValidationError:
@@ -170,7 +235,7 @@ def _sweep(data: dict[str, Any], limit: int) -> tuple[JobSpec, list[int]]:
     names, steps = [], []
     for k, point in enumerate(points):
         try:
-            scenario = base.with_overrides(point) if point else base
+            scenario = with_point(base, point)
         except ValidationError as err:
             where = ", ".join(f"{p} = {shown(v)}" for p, v in point.items())
             errors += validation_detail(err, ["body", "grid", k], f"item {k} ({where}): ", item=k)
@@ -190,7 +255,7 @@ def _base_scenario(base: dict[str, Any]) -> Scenario:
                           f"base with a preset takes only 'preset' and 'overrides', not {', '.join(sorted(extra))}",
                           "extra_forbidden")
         try:
-            ref = PresetBase.model_validate(base)
+            ref = PresetBase.model_validate(base, strict=True)
         except ValidationError as err:
             raise unprocessable(validation_detail(err, ["body", "base"], "base.")) from None
         try:
@@ -198,13 +263,13 @@ def _base_scenario(base: dict[str, Any]) -> Scenario:
         except KeyError as err:
             raise invalid(["body", "base", "preset"], str(err.args[0]), "unknown_preset", input=ref.preset) from None
         try:
-            return scenario.with_overrides(ref.overrides) if ref.overrides else scenario
+            return with_point(scenario, ref.overrides)
         except KeyError as err:
             raise invalid(["body", "base", "overrides"], f"base.overrides: {err.args[0]}", "unknown_field") from None
         except ValidationError as err:
             raise unprocessable(validation_detail(err, ["body", "base", "overrides"], "base: ")) from None
     try:
-        return Scenario.model_validate(base)
+        return Scenario.model_validate(base, strict=True)
     except ValidationError as err:
         raise unprocessable(validation_detail(err, ["body", "base"], "base: ")) from None
 

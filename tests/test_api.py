@@ -290,12 +290,14 @@ def test_real_server_health_simulate_and_clean_sigint(tmp_path: Path) -> None:
     assert "Traceback" not in out
 
 
-# ---- container files (Docker cannot run here: check what can be checked without it) ----------------
+# ---- container files (tests/test_docker.py runs them on a real engine) ------------------------------
 def test_dockerfile_and_compose_sanity() -> None:
     docker = (ROOT / "Dockerfile").read_text()
     lines = [ln.strip() for ln in docker.splitlines() if ln.strip() and not ln.strip().startswith("#")]
-    assert lines[0].startswith("FROM python:3.11-slim")
-    assert "uv sync --frozen --no-dev" in docker and "--extra dev" not in docker
+    assert lines[0] == "ARG BASE_IMAGE=python:3.11-slim-bookworm"  # a plain `docker compose up` pulls it
+    assert [ln for ln in lines if ln.startswith("FROM ")] == ["FROM ${BASE_IMAGE} AS build", "FROM ${BASE_IMAGE}"]
+    install = (ROOT / "docker" / "install.sh").read_text()
+    assert "uv sync --frozen --no-dev" in install and "--require-hashes" in install and "--extra dev" not in install
     users = [ln.split()[1] for ln in lines if ln.startswith("USER ")]
     assert users and users[-1] not in ("root", "0")
     assert "EXPOSE 8000 8080" in lines
@@ -307,10 +309,11 @@ def test_dockerfile_and_compose_sanity() -> None:
 
     compose = (ROOT / "docker-compose.yml").read_text()
     assert "\nservices:\n  lab:\n" in compose
-    for needle in ('"8000:8000"', '"8080:8080"', "hexlab-data:/data", "\nvolumes:\n  hexlab-data:"):
+    for needle in (":8000\"", ":8080\"", "hexlab-data:/data", "\nvolumes:\n  hexlab-data:", "mem_limit:",
+                   "BASE_IMAGE: ${HEXLAB_BASE_IMAGE:-python:3.11-slim-bookworm}"):
         assert needle in compose, needle
     ignored = (ROOT / ".dockerignore").read_text().split()
-    assert ".venv" in ignored and "data" in ignored
+    assert ".venv" in ignored and "data" in ignored and "tests" in ignored
 
 
 # ---- fuzz ----------------------------------------------------------------------------------------

@@ -1,0 +1,230 @@
+"""``docker compose up`` on a real Docker engine: build, serve, run a job, keep it across a restart,
+show the lab in Chromium, and go down cleanly.
+
+Skipped (with the reason) where no Docker engine or Compose answers. Where no image registry is
+reachable, the base image is built locally (``docker/base-image.sh``, debootstrap; needs root) and
+the wheels are downloaded on the host (``docker/wheelhouse.sh``); both steps are cached, so only
+the first run on a machine pays for them. Timings go to ``test-output/docker-timings.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import httpx
+import pytest
+
+from tests.servers import free_port
+from tests.test_browser import ARGS, CHROMIUM
+
+ROOT = Path(__file__).resolve().parents[1]
+OUTPUT = ROOT / "test-output"
+LOCAL_BASE = "hexlab-base:bookworm"
+PUBLIC_BASE = "python:3.11-slim-bookworm"
+IMAGE = "hexlab:test"
+API = "/api/v1"
+
+pytestmark = [pytest.mark.docker, pytest.mark.slow]
+
+
+def _run(cmd: list[str], timeout: float = 60, env: dict[str, str] | None = None, check: bool = True) -> subprocess.CompletedProcess[str]:
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT)
+    if check and done.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} exited {done.returncode}:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
+    return done
+
+
+def _engine_problem() -> str | None:
+    if shutil.which("docker") is None:
+        return "no docker client on PATH"
+    try:
+        info = subprocess.run(["docker", "info", "--format", "{{.ServerVersion}}"], capture_output=True, text=True,
+                              timeout=20)
+    except subprocess.TimeoutExpired:
+        return "the Docker engine did not answer `docker info` within 20 s"
+    if info.returncode != 0:
+        return f"no Docker engine answers: {info.stderr.strip()[:200]}"
+    return None
+
+
+def _compose() -> list[str] | None:
+    """The Compose command: the ``docker compose`` plugin, else ``docker-compose``."""
+    if subprocess.run(["docker", "compose", "version"], capture_output=True, timeout=20).returncode == 0:
+        return ["docker", "compose"]
+    if shutil.which("docker-compose"):
+        return ["docker-compose"]
+    return None
+
+
+def _has_image(tag: str) -> bool:
+    return subprocess.run(["docker", "image", "inspect", tag], capture_output=True, timeout=20).returncode == 0
+
+
+class Stack:
+    """One compose project of the test: its command, environment and ports."""
+
+    def __init__(self, compose: list[str], env: dict[str, str], port: int, lab_port: int, project: str) -> None:
+        self.compose, self.env, self.port, self.lab_port, self.project = compose, env, port, lab_port, project
+        self.api = f"http://127.0.0.1:{port}{API}"
+        self.timings: dict[str, float] = {}
+
+    def __call__(self, *args: str, timeout: float = 120, check: bool = True) -> subprocess.CompletedProcess[str]:
+        return _run([*self.compose, "-p", self.project, *args], timeout=timeout, env=self.env, check=check)
+
+    def container(self) -> str:
+        return self("ps", "-q", "lab").stdout.strip()
+
+    def wait_healthy(self, timeout: float = 120) -> float:
+        """Seconds until ``/health`` answers 200."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            try:
+                if httpx.get(f"{self.api}/health", timeout=2).status_code == 200:
+                    return time.monotonic() - t0
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        raise AssertionError(f"/health did not answer within {timeout} s:\n{self('logs', '--tail', '50').stdout}")
+
+
+@pytest.fixture(scope="module")
+def stack() -> Iterator[Stack]:
+    problem = _engine_problem()
+    if problem:
+        pytest.skip(problem)
+    compose = _compose()
+    if compose is None:
+        pytest.skip("no Docker Compose: neither `docker compose` nor `docker-compose` answers")
+    timings: dict[str, float] = {}
+    base = os.environ.get("HEXLAB_BASE_IMAGE") or (PUBLIC_BASE if _has_image(PUBLIC_BASE) else LOCAL_BASE)
+    if base == LOCAL_BASE:
+        if os.geteuid() != 0 and not _has_image(LOCAL_BASE):
+            pytest.skip(f"no base image ({PUBLIC_BASE} cannot be pulled here) and building {LOCAL_BASE} "
+                        "with debootstrap needs root: run docker/base-image.sh as root once")
+        t0 = time.monotonic()
+        _run([str(ROOT / "docker" / "base-image.sh"), LOCAL_BASE], timeout=900)
+        timings["base_image_s"] = time.monotonic() - t0
+    t0 = time.monotonic()
+    _run([str(ROOT / "docker" / "wheelhouse.sh")], timeout=900)
+    timings["wheelhouse_s"] = time.monotonic() - t0
+
+    port, lab_port = free_port(), free_port()
+    project = f"hexlabtest{os.getpid()}"
+    env = {**os.environ, "HEXLAB_BASE_IMAGE": base, "HEXLAB_IMAGE": IMAGE, "HEXLAB_PORT": str(port),
+           "HEXLAB_LAB_PORT": str(lab_port), "HEXLAB_BIND": "127.0.0.1"}
+    handle = Stack(compose, env, port, lab_port, project)
+    handle.timings.update(timings)
+    previous = _run(["docker", "image", "inspect", "-f", "{{.Id}}", IMAGE], check=False).stdout.strip()
+    try:
+        t0 = time.monotonic()
+        handle("build", timeout=1800)
+        handle.timings["build_s"] = time.monotonic() - t0
+        current = _run(["docker", "image", "inspect", "-f", "{{.Id}}", IMAGE]).stdout.strip()
+        if previous and previous != current:  # the image of an earlier run: not kept
+            _run(["docker", "rmi", previous], check=False)
+        handle.timings["image_bytes"] = float(_run(["docker", "image", "inspect", "-f", "{{.Size}}", IMAGE]).stdout)
+        yield handle
+    finally:
+        handle("down", "--volumes", "--remove-orphans", timeout=120, check=False)
+        OUTPUT.mkdir(exist_ok=True)
+        (OUTPUT / "docker-timings.json").write_text(json.dumps({"base": base, **handle.timings}, indent=2) + "\n")
+
+
+def _wait_job(api: str, job_id: str, timeout: float = 120) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    status: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        status = httpx.get(f"{api}/jobs/{job_id}", timeout=10).json()
+        if status["state"] not in ("queued", "running"):
+            return status
+        time.sleep(0.2)
+    raise AssertionError(f"job {job_id} did not finish in {timeout} s: {status}")
+
+
+def _lab_renders(url: str) -> float:
+    """Open the lab in headless Chromium; the canvas's pixel spread once the summary shows."""
+    from io import BytesIO
+
+    import numpy as np
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p, tempfile.TemporaryDirectory(prefix="hexlab-chromium-") as tmp:
+        ctx = p.chromium.launch_persistent_context(tmp, executable_path=str(CHROMIUM), args=ARGS, headless=True,
+                                                   viewport={"width": 1100, "height": 700})
+        try:
+            page = ctx.new_page()
+            page.goto(url)
+            page.get_by_text("min NESM").first.wait_for(timeout=60_000)
+            page.wait_for_timeout(2000)  # the viewer fades the scene in
+            canvas = page.locator("canvas").first
+            box = canvas.bounding_box()
+            assert box is not None and box["width"] > 100
+            OUTPUT.mkdir(exist_ok=True)
+            page.screenshot(path=str(OUTPUT / "lab-docker.png"))
+            pixels = np.asarray(Image.open(BytesIO(page.screenshot(clip=box))).convert("L"), dtype=float)
+            return float(pixels.std())
+        finally:
+            ctx.close()
+
+
+@pytest.mark.timeout(2400)
+def test_compose_up_serves_keeps_jobs_across_a_restart_and_goes_down_cleanly(stack: Stack) -> None:
+    t0 = time.monotonic()
+    stack("up", "-d", timeout=300)
+    stack.timings["cold_start_s"] = time.monotonic() - t0 + 0.0
+    stack.timings["cold_start_s"] += stack.wait_healthy()
+    container = stack.container()
+    assert container
+
+    # the container: a memory limit, the unprivileged user
+    inspect = json.loads(_run(["docker", "inspect", container]).stdout)[0]
+    assert inspect["HostConfig"]["Memory"] > 0, "no memory limit on the service"
+    assert _run(["docker", "exec", container, "id", "-u"]).stdout.strip() == "10001"
+    health = httpx.get(f"{stack.api}/health", timeout=10).json()
+    assert health["status"] == "ok" and health["versions"]["pinocchio"]
+
+    # a 2-item job runs to the end
+    job = httpx.post(f"{stack.api}/jobs", timeout=30, json={
+        "base": {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}},
+        "grid": {"motion.speed": [0.05, 0.1]}}).json()
+    status = _wait_job(stack.api, job["id"])
+    assert status["state"] == "done" and status["progress"] == {"done": 2, "failed": 0, "total": 2}, status
+    results = httpx.get(f"{stack.api}/jobs/{job['id']}/results", params={"format": "csv"}, timeout=30).text
+    item = httpx.get(f"{stack.api}/jobs/{job['id']}/items/1", params={"format": "parquet"}, timeout=30).content
+    assert results.count("\n") == 3 and len(item) > 1000
+
+    # restarted: the named volume keeps the job and its results
+    t0 = time.monotonic()
+    stack("restart", "lab", timeout=120)
+    stack.timings["restart_s"] = time.monotonic() - t0 + stack.wait_healthy()
+    again = httpx.get(f"{stack.api}/jobs/{job['id']}", timeout=10).json()
+    assert again["state"] == "done" and again["items"] == status["items"]
+    assert httpx.get(f"{stack.api}/jobs/{job['id']}/results", params={"format": "csv"}, timeout=30).text == results
+    assert httpx.get(f"{stack.api}/jobs/{job['id']}/items/1", params={"format": "parquet"}, timeout=30).content == item
+
+    # the lab page renders in Chromium from the container's port
+    if CHROMIUM.exists():
+        assert _lab_renders(f"http://127.0.0.1:{stack.lab_port}") > 8.0
+    else:
+        pytest.fail("needs Debian's chromium at /usr/bin/chromium to check the lab (`make test` installs it)")
+
+    # down: the server stops on SIGTERM with status 0, and nothing of the project is left
+    stack("stop", timeout=120)
+    state = json.loads(_run(["docker", "inspect", container]).stdout)[0]["State"]
+    assert state["ExitCode"] == 0 and not state["OOMKilled"], state
+    logs = stack("logs", "--no-color", "lab").stdout
+    assert "Traceback" not in logs, logs[-3000:]
+    stack("down", timeout=120)
+    label = f"label=com.docker.compose.project={stack.project}"
+    assert _run(["docker", "ps", "-a", "-q", "--filter", label]).stdout.strip() == ""
+    assert _run(["docker", "network", "ls", "-q", "--filter", label]).stdout.strip() == ""
+    volumes = _run(["docker", "volume", "ls", "-q", "--filter", label]).stdout.split()
+    assert volumes == [f"{stack.project}_hexlab-data"]  # the named volume outlives `down`, as it should

@@ -3,6 +3,8 @@
 #               (runtime dependencies and MuJoCo only); make lab HOST=0.0.0.0 PORT=8001 LAB_PORT=8081
 #   make test   install what the tests need (Python deps, Debian's chromium) and run every test
 #   make bench  benchmarks: per-stage medians per time step
+#   make docker-up    docker compose up without an image registry: local base image and wheelhouse
+#   make docker-test  only the Docker test (make test runs it too; it skips where no engine answers)
 
 PYTHON ?= python3
 VENV := .venv
@@ -11,7 +13,10 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 LAB_PORT ?= 8080
 
-.PHONY: lab test bench browser lint lock clean uv
+BASE_IMAGE ?= hexlab-base:bookworm
+COMPOSE ?= $(shell docker compose version >/dev/null 2>&1 && echo "docker compose" || echo docker-compose)
+
+.PHONY: lab test bench browser lint lock clean uv docker-base docker-wheels docker-up docker-test
 
 uv:
 	@$(PYTHON) -m uv --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet --disable-pip-version-check uv
@@ -46,6 +51,21 @@ browser:
 	@command -v chromium >/dev/null 2>&1 || { \
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "browser tests need Debian's chromium: sudo apt-get install chromium"; fi; }
+
+# Docker without a registry: a Debian bookworm base made with debootstrap (root) and the locked
+# wheels downloaded on this machine; both are cached. With registry access `docker compose up
+# --build` alone does it all.
+docker-base:
+	docker/base-image.sh $(BASE_IMAGE)
+
+docker-wheels:
+	docker/wheelhouse.sh
+
+docker-up: docker-base docker-wheels
+	HEXLAB_BASE_IMAGE=$(BASE_IMAGE) $(COMPOSE) up --build
+
+docker-test: $(VENV)/.synced-dev browser
+	$(VENV)/bin/python -m pytest -m docker -rA
 
 lock:
 	$(UV) lock

@@ -56,6 +56,7 @@ ERROR_DESCRIPTIONS = {
     422: "invalid input: each entry names the field, the value and the limit",
     429: "too many jobs are queued or running (Retry-After)",
     500: "internal error (logged with the reference given)",
+    501: "a part of hexlab that is not installed on this server",
     507: "the data directory is full",
 }
 

@@ -26,7 +26,7 @@ SMALL = presets.load("tripod-flat").with_overrides({"gait.cycles": 1, "time_step
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("api-vp-data"), workers=1))
-    with TestClient(app) as c:
+    with TestClient(app, base_url="http://127.0.0.1") as c:
         yield c
 
 

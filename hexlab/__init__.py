@@ -8,7 +8,7 @@ the web layer (``server/``, FastAPI, uvicorn, viser). The public surface::
     result.summary["P_av_W"], result.to_pandas()
     table = hexlab.sweep("tripod-flat", {"motion.speed": [0.06, 0.1, 0.14]})
     hexlab.presets.names(), hexlab.presets.describe("book-3.3.1")
-    hexlab.vp("tripod-flat").report       # the MuJoCo virtual prototype (hexlab[vp])
+    hexlab.virtual_prototype("tripod-flat").report   # the MuJoCo check (hexlab[vp])
 """
 
 from hexlab import presets
@@ -24,7 +24,7 @@ from hexlab.errors import (
 )
 from hexlab.results import Result
 from hexlab.robot import Robot, book_robot
-from hexlab.runs import scenario_of, simulate, sweep, vp
+from hexlab.runs import scenario_of, simulate, sweep, virtual_prototype
 from hexlab.scenario import Scenario
 from hexlab.sweep import SweepTable
 
@@ -32,4 +32,4 @@ __version__ = "0.1.0"
 
 __all__ = ["HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError", "Result",
            "Robot", "Scenario", "ScenarioError", "StoreUnavailableError", "SweepTable", "UnreachableFootError",
-           "book_robot", "presets", "scenario_of", "simulate", "sweep", "vp", "__version__"]
+           "book_robot", "presets", "scenario_of", "simulate", "sweep", "virtual_prototype", "__version__"]

@@ -66,7 +66,7 @@ def simulate(scenario: Scenario | str, /, *, kinematics_only: bool = False, **ov
     return _simulate(scenario_of(scenario, overrides), kinematics_only=kinematics_only)
 
 
-def vp(scenario: Scenario | str, /, **overrides: Any) -> VpRun:
+def virtual_prototype(scenario: Scenario | str, /, **overrides: Any) -> VpRun:
     """Check a run against the virtual prototype: MuJoCo forward-simulates the robot driven by the
     plan (needs the ``vp`` extra).
 

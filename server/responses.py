@@ -71,9 +71,10 @@ class SeriesResult(BaseModel):
         "scenario": {"name": "custom", "time_step": 0.05, "gait": {"cycles": 1}}}]})
 
     summary: Summary
-    series: dict[str, list[float | None]] = Field(
+    series: dict[str, list[float | str | None]] = Field(
         description="column → values: t, base_x…, q1_coxa…, foot1_x…, contact1…, f1_x…, tau1_coxa…, power_W, "
-                    "ssm_m, nesm_m, dgsm, zmp_x, zmp_y, …; non-finite values are null")
+                    "ssm_m, nesm_m, dgsm, zmp_x, zmp_y, …, binding (text); non-finite values are null "
+                    "(docs/columns.md)")
     scenario: Scenario
 
 

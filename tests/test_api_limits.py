@@ -257,9 +257,10 @@ def test_serve_takes_allowed_hosts_from_the_command_line(tmp_path: Path) -> None
 
 def test_non_finite_summary_numbers_are_null_in_json(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
     """The JSON encoder never meets NaN: a summary value that is not finite is sent as null."""
-    import hexlab.simulate
+    import importlib
 
-    real = hexlab.simulate.simulate
+    module = importlib.import_module("hexlab.simulate")  # the module (hexlab.simulate is the public function)
+    real = module.simulate
 
     def nan_summary(scenario: Scenario, **kwargs: Any) -> Any:
         result = real(scenario, **kwargs)
@@ -267,7 +268,7 @@ def test_non_finite_summary_numbers_are_null_in_json(client: TestClient, monkeyp
         result.summary["sum_fz_N"] = {"min": float("nan"), "mean": 1.0, "max": 2.0}
         return result
 
-    monkeypatch.setattr(hexlab.simulate, "simulate", nan_summary)
+    monkeypatch.setattr(module, "simulate", nan_summary)
     r = client.post(f"{API}/simulate", params={"kinematics_only": "true"}, json=SMALL)
     assert r.status_code == 200
     assert r.json()["summary"]["ssm_min_m"] is None and r.json()["summary"]["sum_fz_N"]["min"] is None

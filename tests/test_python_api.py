@@ -24,7 +24,7 @@ def test_import_hexlab_loads_no_web_layer() -> None:
 
 
 def test_public_surface() -> None:
-    for name in ("Scenario", "Robot", "Result", "presets", "simulate", "sweep", "vp"):
+    for name in ("Scenario", "Robot", "Result", "presets", "simulate", "sweep", "virtual_prototype"):
         assert hasattr(hexlab, name)
     result = hexlab.simulate("tripod-flat", gait__cycles=1, **{"motion.speed": 0.12})
     assert isinstance(result, hexlab.Result) and result.scenario.motion.speed == 0.12
@@ -87,6 +87,8 @@ def test_one_error_hierarchy_with_its_data() -> None:
 
 def test_the_virtual_prototype_from_python() -> None:
     pytest.importorskip("mujoco")
-    run = hexlab.vp("tripod-flat", gait__cycles=1)
+    import hexlab.vp  # noqa: F401  (the module loaded first must not hide the function)
+
+    run = hexlab.virtual_prototype("tripod-flat", gait__cycles=1)
     assert run.report["tipped"] is False and abs(run.report["sum_fz_mean_rel"]) < 0.005
     assert run.result.summary["feasible"] is True and "vp_f1_z" in run.series

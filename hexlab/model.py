@@ -15,6 +15,7 @@ of A^{G0,L0}, 18 joint angles]``, ``v = [Aᵀ·ṙ_P0, Aᵀ·ω, q̇]`` (base tw
 from __future__ import annotations
 
 import os
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -23,7 +24,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from hexlab.meshes import mesh_files
 from hexlab.robot import JOINT_NAMES, SIDE_SIGN, Robot, inertia_tensor, joint_name, mirrored_inertia
 
 FloatArray = NDArray[np.float64]
@@ -46,7 +46,12 @@ def urdf_string(robot: Robot, mesh_prefix: str | None = "meshes") -> str:
     :meth:`hexlab.robot.Robot.joint_limits`, effort from ``torque_limit``, velocity from
     ``joint_speed_limit``.
     """
-    files = mesh_files(robot)
+    if mesh_prefix is None:  # boxes: no files, and no trimesh (slow to import) for the pinocchio model
+        files: dict[str, str] = defaultdict(str)
+    else:
+        from hexlab.meshes import mesh_files
+
+        files = mesh_files(robot)
     limits = robot.joint_limits()
     root = ET.Element("robot", name=f"hexlab_{robot.name}")
     if mesh_prefix is not None and "://" not in mesh_prefix:  # MuJoCo's URDF import: find the meshes, keep links

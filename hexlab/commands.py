@@ -10,11 +10,11 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from hexlab import presets
-from hexlab.cli import EXIT_IMPOSSIBLE, CliError, command
+from hexlab.cli_common import EXIT_IMPOSSIBLE, CliError, command
 from hexlab.scenario import Scenario, describe_errors, parse_value
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the scenario commands to the ``hexlab`` parser."""
     pre = command(sub, "presets", "list the preset scenarios with a line each, or print one",
                   "hexlab presets --show book-3.3.1 > mine.json")
@@ -262,6 +262,10 @@ def _cmd_vp(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
+    from hexlab.errors import require
+
+    for module in ("fastapi", "uvicorn", "viser", "pyarrow"):
+        require(module, "hexlab serve (the REST API and the live lab)", "server")
     from server.app import serve
 
     data_dir = args.data_dir or Path(os.environ.get("HEXLAB_DATA_DIR", "data"))

@@ -1,12 +1,13 @@
 """Foot-force distribution: the QP that minimises the joint torques (book §4.1.6, App. A.11).
 
 Variables: the force components of the stance feet (G0). Objective ``½ τᵀWτ`` with W = I and
-τ = V + U·F (B4.70–4.71), plus a tiny ridge on F so P is positive definite. Equalities: the six
-floating-base rows of the whole-body Newton–Euler equation (not the book's inconsistent nine of
-BA.232–A.243). Inequalities: contact is unilateral, ``F·n ≥ 0`` on each stance foot's terrain
-normal (B4.61, always hard); friction in the chosen model — the book's inscribed four-sided
-pyramid (B4.54–4.58), an eight-sided one, or the exact Coulomb cone (B4.52) as a second-order
-cone; the torque limits ±τ_max of the stance legs (B4.69). Swing feet carry exactly zero force.
+τ = V + U·F (book Eqs. 4.70–4.71), plus a tiny ridge on F so P is positive definite. Equalities:
+the six floating-base rows of the whole-body Newton–Euler equation (not the book's inconsistent
+nine of Eqs. A.232–A.243). Inequalities: contact is unilateral, ``F·n ≥ 0`` on each stance foot's
+terrain normal (Eq. 4.61, always hard); friction in the chosen model — the book's inscribed
+four-sided pyramid (Eqs. 4.54–4.58), an eight-sided one, or the exact Coulomb cone (Eq. 4.52) as
+a second-order cone; the torque limits ±τ_max of the stance legs (Eq. 4.69). Swing feet carry
+exactly zero force.
 
 A step is solved in up to three stages, never dropped:
 
@@ -83,7 +84,7 @@ class FootConstraints:
         """Which of ``legs`` slide (carry slip equalities instead of static friction)."""
         if self.slip_rows is None:
             return np.zeros(len(legs), dtype=bool)
-        return np.isfinite(self.slip_rows[legs]).all(axis=(1, 2))
+        return np.asarray(np.isfinite(self.slip_rows[legs]).all(axis=(1, 2)))
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,8 @@ class Violation:
             return f"torque: leg {self.leg} {self.joint} needs {self.value:+.2f} N·m, limit ±{limit:g}"
         if self.kind == "slip":
             return f"slip: leg {self.leg} misses its sliding friction μ(v)·F_n by {self.size:.3g} N"
-        return f"friction: leg {self.leg} outside its friction {'cone' if self.kind == 'cone' else 'pyramid'} by {self.size:.3g} N"
+        shape = "cone" if self.kind == "cone" else "pyramid"
+        return f"friction: leg {self.leg} outside its friction {shape} by {self.size:.3g} N"
 
 
 @dataclass(frozen=True)
@@ -158,8 +160,8 @@ class _Step:
         sliding = feet.sliding(self.legs)
         self.static = np.flatnonzero(~sliding)  # indices into legs with static friction
         self.sliding = np.flatnonzero(sliding)
-        self.slip = (_block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k) if len(self.sliding)
-                     else np.zeros((0, self.n)))
+        self.slip = (_block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k)
+                     if feet.slip_rows is not None and len(self.sliding) else np.zeros((0, self.n)))
         self.normals = _block_diag(self.basis[:, None, :, 2])  # (k, n): row i is n_i·F_i
         self.sides = friction_sides(feet.model)
         static_basis = self.basis[self.static]

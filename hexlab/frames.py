@@ -1,6 +1,6 @@
 """Rotations of the book: elementary matrices, Bryant angles (A.23–A.28), quaternions.
 
-Convention (spec kinematics §0, §2.2): ``A^{XY}`` maps components in frame Y to components in
+Convention (book App. A.3): ``A^{XY}`` maps components in frame Y to components in
 frame X. The Bryant (Cardan x–y′–z″) angles ``η = (α, β, θ)`` give
 ``A^{GL0} = Rx(α)·Ry(β)·Rz(θ)``; the same pattern gives ``A^{G0G}`` from the terrain angles η_G.
 All angles are in radians. Functions broadcast over leading axes: ``bryant`` of arrays of shape
@@ -46,7 +46,8 @@ def bryant_rates_matrix(eta: ArrayLike) -> FloatArray:
 
     Columns are the axes of the three elementary rotations in the outer frame:
     ``x``, ``Rx(α)·y``, ``Rx(α)Ry(β)·z``. The book's Eq. 3.53 gives the body-frame (L0)
-    components ``K0·η̇ = Aᵀ·E·η̇`` of the same vector (spec §5.2(e)).
+    components ``K0·η̇ = Aᵀ·E·η̇`` of the same vector (docs/physics.md,
+    "Angular velocity of the trunk").
     """
     eta = np.asarray(eta, dtype=float)
     a, b = eta[..., 0], eta[..., 1]
@@ -114,9 +115,9 @@ def matrix_to_quaternion(r: ArrayLike) -> FloatArray:
 
 def quaternion_to_matrix(q: ArrayLike) -> FloatArray:
     """Rotation matrices ``(..., 3, 3)`` of quaternions ``(w, x, y, z)`` (normalised first)."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    unit: FloatArray = np.asarray(q, dtype=float)
+    unit = unit / np.linalg.norm(unit, axis=-1, keepdims=True)
+    w, x, y, z = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
     return _stack(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

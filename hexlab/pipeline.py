@@ -1,7 +1,7 @@
 """The dynamics stage of a run: per step, RNEA → affine torques → QP → energy and stability.
 
 Input: a kinematic :class:`~hexlab.planner.MotionPlan` (world frame G0). Output: the dynamics
-columns of ARCHITECTURE.md (``f{i}_*``, ``tau{i}_*``, ``power_W``, ``dgsm``, ``zmp_x/_y``, …),
+columns of docs/columns.md (``f{i}_*``, ``tau{i}_*``, ``power_W``, ``dgsm``, ``zmp_x/_y``, …),
 the dynamics summary keys and the per-step diagnostics.
 """
 
@@ -16,14 +16,14 @@ from numpy.typing import NDArray
 from hexlab.contact import (
     ContactParams,
     contact_arm,
-    friction_coefficient,
-    moment_map,
-    required_friction,
-    terrain_basis,
-    pad_tilt,
     footpad_geometry,
+    friction_coefficient,
     impact_direction,
+    moment_map,
+    pad_tilt,
+    required_friction,
     slip_friction_rows,
+    terrain_basis,
     touchdown_impact,
 )
 from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute, required_mu
@@ -39,7 +39,8 @@ from hexlab.stability import margins_over_time, polygon_margin, zmp_from_wrench
 
 FloatArray = NDArray[np.float64]
 IMPACT_SPEED_CAP = 1e-5
-"""Largest penetration rate (m/s) the superposed touchdown impact uses (spec §13 A6)."""
+"""Largest penetration rate (m/s) the superposed touchdown impact uses; the book gives none, and
+with C_max = 1e7 N·s/m a faster one gives tens of kN (docs/physics.md, "Contact moments and impact")."""
 
 
 def robot_model(robot: Robot) -> RobotModel:
@@ -162,12 +163,12 @@ def dynamics_series(motion: MotionPlan) -> tuple[dict[str, FloatArray], dict[str
     if scenario.dynamics.impact == "superpose":
         landing = _superpose_impacts(motion, params, normals_g, delta, s_hat, world, forces, torques, steps)
         impact_tau_max = float(np.abs(torques[landing]).max()) if landing.any() else 0.0
-        for k in np.flatnonzero(landing):
-            for leg, joint in zip(*np.nonzero(np.abs(torques[k]) > limit + TOLERANCE)):
-                value = float(torques[k, leg, joint])
-                problems.add(int(k), [Violation("impact torque", int(leg) + 1, abs(value) - limit,
-                                                JOINT_NAMES[joint], value)])
-                feasible[k] = False
+        for row in np.flatnonzero(landing):
+            for leg, joint in zip(*np.nonzero(np.abs(torques[row]) > limit + TOLERANCE)):
+                value = float(torques[row, leg, joint])
+                problems.add(int(row), [Violation("impact torque", int(leg) + 1, abs(value) - limit,
+                                                  JOINT_NAMES[joint], value)])
+                feasible[row] = False
 
     tau = torques.reshape(n, 18)
     qd = motion.qd.reshape(n, 18)
@@ -304,7 +305,8 @@ def _cone_mu_max(steps: list[AffineTorques], contact: NDArray[np.bool_], feet: l
     """The run's μ needed in the exact cone. Each step's forces that hold it in the pyramid at
     its μ* are cone-feasible at their cone ratio, an upper bound of the step's cone μ*; steps
     are solved as cone programs in the order of that bound, until it falls below the best."""
-    bounds = np.array([float(np.max(required_friction(f[contact[k]], feet[k].basis[contact[k], :, 2]), initial=0.0))
+    bounds = np.array([0.0 if f is None else  # a tipping step: none here, where the run has a μ at all
+                       float(np.max(required_friction(f[contact[k]], feet[k].basis[contact[k], :, 2]), initial=0.0))
                        for k, f in enumerate(holding)])
     best = 0.0
     for k in np.argsort(-bounds):
@@ -344,7 +346,8 @@ class _Problems:
         return lines
 
 
-def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, world: FloatArray) -> FloatArray | None:
+def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
+               world: FloatArray) -> FloatArray | None:
     """Slip equalities (n, 6, 2, 3) in G0 for feet slipping faster than v_s (NaN elsewhere), or None."""
     speed = np.linalg.norm(motion.slip_velocity, axis=-1)
     slipping = motion.contact & (speed > params.v_s)
@@ -361,7 +364,7 @@ def _slip_rows(motion: MotionPlan, params: ContactParams, normals_g: FloatArray,
 def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: FloatArray, delta: FloatArray,
                        s_hat: FloatArray, world: FloatArray, forces: FloatArray, torques: FloatArray,
                        steps: list[AffineTorques]) -> NDArray[np.bool_]:
-    """Add the compliant touchdown impact (B4.21, B4.35) on top of the distribution; returns the
+    """Add the compliant touchdown impact (book Eqs. 4.21, 4.35) on top of the distribution; returns the
     touchdown samples (n,) it changed.
 
     At a touchdown sample the penetration is p and its rate the descent speed of the last swing
@@ -373,7 +376,8 @@ def _superpose_impacts(motion: MotionPlan, params: ContactParams, normals_g: Flo
     landing = np.zeros(len(motion.t), dtype=bool)
     for k in range(2, len(motion.t)):
         for leg in np.flatnonzero(contact[k] & ~contact[k - 1]):
-            descent = float((feet_g[k - 2, leg] - feet_g[k - 1, leg]) @ normals_g[k, leg]) / (motion.t[k - 1] - motion.t[k - 2])
+            drop = float((feet_g[k - 2, leg] - feet_g[k - 1, leg]) @ normals_g[k, leg])
+            descent = drop / (motion.t[k - 1] - motion.t[k - 2])
             speed = min(max(descent, 0.0), IMPACT_SPEED_CAP)
             chi = footpad_geometry(delta[k, leg], params).chi
             direction = impact_direction(chi, s_hat[k, leg], normal_g=normals_g[k, leg])

@@ -105,11 +105,11 @@ class MotionPlan:
 
 
 def cycle_clock(scenario: Scenario) -> CycleClock:
-    """Cycle end times of spec §5.3 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
+    """Cycle end times of book Eqs. 3.102–3.105 (v_t0 = 0): S/v + Δt/2, then S/v each, the last + Δt/2."""
     stride = scenario.gait.stroke / scenario.gait.duty_factor
     period = stride / scenario.motion.speed
     n = scenario.gait.cycles
-    ends = scenario.motion.ramp_time / 2.0 + period * np.arange(1, n + 1)
+    ends: FloatArray = scenario.motion.ramp_time / 2.0 + period * np.arange(1, n + 1, dtype=float)
     ends[-1] = n * period + scenario.motion.ramp_time
     return CycleClock(ends=ends)
 
@@ -117,7 +117,7 @@ def cycle_clock(scenario: Scenario) -> CycleClock:
 def time_grid(scenario: Scenario, t_end: float) -> FloatArray:
     """t = 0, h, 2h, … and the end time t3 itself when it is not a multiple of h."""
     h = scenario.time_step
-    t = np.arange(int(math.floor(t_end / h + 1e-9)) + 1) * h
+    t: FloatArray = np.arange(int(math.floor(t_end / h + 1e-9)) + 1, dtype=float) * h
     return t if t_end - t[-1] < 1e-9 else np.append(t, t_end)
 
 
@@ -136,13 +136,14 @@ class TrunkPlan:
         self.start = np.array([m.start_x, m.start_y])
         heading = rot_z(self.yaw0)[:2, :2]
         if m.kind == "crab":
-            self.direction = heading @ np.array([math.sin(m.crab_direction_deg * DEG), math.cos(m.crab_direction_deg * DEG)])
+            angle = m.crab_direction_deg * DEG
+            self.direction = heading @ np.array([math.sin(angle), math.cos(angle)])
         else:
             self.direction = heading @ np.array([0.0, 1.0])
         self.turn_sign = 1.0 if m.turn_direction == "left" else -1.0
         self.radius = m.turn_radius
         self.centre = self.start + self.radius * (heading @ np.array([-self.turn_sign, 0.0]))
-        # Per-cycle pulses of ż, α̇0, β̇0 peaking at mid-cycle with alternating signs (spec §5.2 b).
+        # Per-cycle pulses of ż, α̇0, β̇0 (book Eqs. 3.45–3.50) peaking at mid-cycle with alternating signs.
         self.pulses = [StepSum() for _ in range(3)]
         for k, (a, b) in enumerate(zip(clock.starts, clock.ends)):
             sign = 1.0 if k % 2 == 0 else -1.0
@@ -258,7 +259,8 @@ class GroundProfile:
 
         self._height = CubicSpline(grid, smoothed(heights.mean(axis=1)))
         px, py = smoothed(slopes[:, 0]), smoothed(slopes[:, 1])
-        self._tilt = (CubicSpline(grid, np.arctan(py)), CubicSpline(grid, -np.arcsin(px / np.sqrt(1.0 + px**2 + py**2))))
+        roll = -np.arcsin(px / np.sqrt(1.0 + px**2 + py**2))
+        self._tilt = (CubicSpline(grid, np.arctan(py)), CubicSpline(grid, roll))
 
     def height(self, s: float) -> float:
         """Smoothed ground height at path distance ``s`` (m)."""
@@ -321,12 +323,14 @@ def reach_hint(scenario: Scenario, err: UnreachableFootError) -> str:
     """Which inputs would bring an unreachable foot back, with their present values."""
     st, gait, motion = scenario.stance, scenario.gait, scenario.motion
     if err.kind == "beyond reach":
-        options = [f"a lower stance.body_height (now {st.body_height:g} m)", f"a shorter gait.stroke (now {gait.stroke:g} m)",
+        options = [f"a lower stance.body_height (now {st.body_height:g} m)",
+                   f"a shorter gait.stroke (now {gait.stroke:g} m)",
                    f"a smaller stance.spread (now {st.spread:g} m)"]
         if motion.kind == "turning":
             options.append(f"a larger motion.turn_radius (now {motion.turn_radius:g} m)")
     elif err.kind == "knee folded":
-        options = [f"a higher stance.body_height (now {st.body_height:g} m)", f"a larger stance.spread (now {st.spread:g} m)"]
+        options = [f"a higher stance.body_height (now {st.body_height:g} m)",
+                   f"a larger stance.spread (now {st.spread:g} m)"]
     else:
         options = [f"a larger stance.spread (now {st.spread:g} m)"]
     return "try " + ", ".join(options[:-1]) + " or " + options[-1] if len(options) > 1 else "try " + options[0]
@@ -416,6 +420,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         point = xy + rot_z(yaw)[:2, :2] @ neutral[:2]
         if method1:
             table = scenario.terrain.landing_heights
+            assert table is not None  # method1 means the table is given
             z = 0.0 if z_prev is None else z_prev + table[leg][swing_index]
         else:
             z = float(terrain.height(point[0], point[1]))
@@ -440,7 +445,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
     stride = g.stroke / g.duty_factor
     swing_length = stride if g.foothold_rule == "stride" else g.stroke
     if fixed_swing:
-        if g.foothold_rule == "stride":  # spec §6.5: s0·(1/2 − e) ahead of neutral, e = support elapsed at t0
+        if g.foothold_rule == "stride":  # s0·(1/2 − e) ahead of neutral, e = support elapsed at t0
             elapsed = min(np.mod(-(gait.phases[leg] + gait.swing_fraction), 1.0) / gait.duty_factor, 1.0)
             lead = g.stroke * (0.5 - elapsed)
         else:  # stroke: every foot falls behind by S − s0 per swing; centre that drift on neutral
@@ -460,6 +465,7 @@ def _plan_foot(scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPla
         if fixed_swing:
             landing = trunk.advance(lift_point, swing_length)
             if method1:
+                assert scenario.terrain.landing_heights is not None
                 landing[2] = lift_point[2] + scenario.terrain.landing_heights[leg][index]
             else:
                 landing[2] = float(terrain.height(landing[0], landing[1]))
@@ -488,7 +494,7 @@ def _slip_offset(time: float, start: float, end: float, speed: float, angle: flo
 
 def _slip_profile(start: float, end: float, speed: float, frac: float, angle: float,
                   times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Displacement, velocity and acceleration (n, 3) of the book's slip (§5.7) over one support."""
+    """Displacement, velocity and acceleration (n, 3) of the book's slip (§3.2.5.3) over one support."""
     direction = np.array([math.cos(angle), math.sin(angle), 0.0])
     if speed == 0.0 or end - start <= 1e-9:
         zero = np.zeros((len(times), 3))
@@ -510,7 +516,7 @@ def _fill_support(out: _FootPath, t: FloatArray, hold: FloatArray, start: float,
 
 def _fill_swing(out: _FootPath, t: FloatArray, terrain: Terrain | None, lift: FloatArray, land: FloatArray,
                 t0: float, t1: float, apex: float, kappa: float) -> bool:
-    """Write the swing path (spec §5.5) and return True if it had to lift before moving.
+    """Write the swing path (book App. A.4) and return True if it had to lift before moving.
 
     The progression along the chord is one STEP over the whole swing and the height a
     rise–hold–descend profile (A.48–A.56). If that path would cut the ground (a stair edge near

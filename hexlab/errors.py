@@ -15,6 +15,8 @@ error                      raised when                                exit  HTTP
 :class:`InfeasibleRunError`  a run has infeasible or tipping steps     3     —
                            and the caller asked for a feasible one
 :class:`MissingExtraError`  an optional part is not installed         2     501
+:class:`ClusterError`      the Dask scheduler does not answer, or a    2     —
+                           point failed on the cluster
 :class:`JobQueueFullError`  the job queue is full                     —     429
 :class:`StoreUnavailableError`  the job store cannot be written       —     507
 =========================  =========================================  ====  =====
@@ -108,6 +110,16 @@ class MissingExtraError(HexlabError, ImportError):
         self.feature, self.extra = feature, extra
 
 
+class ClusterError(HexlabError):
+    """A sweep's Dask cluster cannot be used: the scheduler at ``address`` does not answer (or the
+    address is malformed), or a point failed there with an error of its own (a worker without
+    hexlab, a different version)."""
+
+    def __init__(self, message: str, *, address: str | None = None) -> None:
+        super().__init__(message)
+        self.address = address
+
+
 class JobQueueFullError(HexlabError):
     """The REST API's job queue holds ``limit`` queued jobs already."""
 
@@ -134,5 +146,5 @@ def require(module: str, feature: str, extra: str) -> Any:
         raise MissingExtraError(feature, extra) from err
 
 
-__all__ = ["HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError",
+__all__ = ["ClusterError", "HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError",
            "ScenarioError", "StoreUnavailableError", "UnreachableFootError", "require"]

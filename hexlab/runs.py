@@ -20,6 +20,8 @@ from hexlab.simulate import simulate as _simulate
 from hexlab.sweep import SweepTable, run_sweep, sweep_scenarios, sweep_table
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from hexlab.vp import VpRun
 
 
@@ -87,16 +89,26 @@ def vp(scenario: Scenario | str, /, **overrides: Any) -> VpRun:
 
 
 def sweep(scenario: Scenario | str, grid: dict[str, list[Any]], /, *, kinematics_only: bool = False,
-          workers: int = 1, **overrides: Any) -> SweepTable:
+          workers: int = 1, scheduler: str | Client | None = None, **overrides: Any) -> SweepTable:
     """Run the cartesian product of ``grid`` (dotted path → values; the last varies fastest).
 
     Every point is validated before any runs; a point whose footholds are out of reach keeps its
-    error in its row. ``workers`` > 1 runs the points in that many processes.
+    error in its row. ``workers`` > 1 runs the points in that many local processes; ``scheduler``
+    (``"tcp://HOST:8786"`` or a ``distributed.Client``, the ``cluster`` extra) runs them on a
+    Dask cluster instead. Either way the table equals the serial one, point for point.
 
     Returns:
         A :class:`~hexlab.sweep.SweepTable`: ``columns``, ``rows`` (one dict per point: the swept
         values, the scalar summary keys, ``error``), and ``to_pandas()``.
+
+    Raises:
+        hexlab.errors.ScenarioError: as :func:`scenario_of`, for the base or any point.
+        hexlab.errors.ClusterError: the scheduler does not answer, or a point failed there.
     """
     base = scenario_of(scenario, overrides)
-    rows = run_sweep(sweep_scenarios(base, grid), kinematics_only=kinematics_only, workers=workers)
+    try:
+        points = sweep_scenarios(base, grid)
+    except ValidationError as err:
+        raise scenario_error(err) from None
+    rows = run_sweep(points, kinematics_only=kinematics_only, workers=workers, scheduler=scheduler)
     return SweepTable(*sweep_table(rows, list(grid)))

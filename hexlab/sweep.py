@@ -8,19 +8,18 @@ other points still run.
 from __future__ import annotations
 
 import itertools
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from hexlab.engine import run_points
 from hexlab.errors import require
-from hexlab.kinematics import UnreachableFootError
 from hexlab.scenario import Scenario
-from hexlab.simulate import simulate
 from hexlab.tables import flatten_summary
 
 if TYPE_CHECKING:
     import pandas as pd
+    from distributed import Client
 
 
 def grid_points(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
@@ -44,25 +43,28 @@ def sweep_scenarios(base: Scenario, grid: dict[str, list[Any]]) -> list[tuple[di
 
 
 def run_sweep(points: list[tuple[dict[str, Any], Scenario]], *, kinematics_only: bool = False,
-              workers: int = 1) -> list[SweepRow]:
-    """Run the points of :func:`sweep_scenarios`, in ``workers`` processes (forkserver) when more
-    than one; unreachable points are kept as rows with their error. Rows come in grid order."""
-    scenarios = [scenario for _, scenario in points]
-    if workers > 1 and len(points) > 1:
-        context = multiprocessing.get_context("forkserver")
-        with ProcessPoolExecutor(min(workers, len(points)), mp_context=context) as pool:
-            outcomes = list(pool.map(_run_point, scenarios, [kinematics_only] * len(points)))
-    else:
-        outcomes = [_run_point(scenario, kinematics_only) for scenario in scenarios]
-    return [SweepRow(point, summary, error) for (point, _), (summary, error) in zip(points, outcomes)]
+              workers: int = 1, scheduler: str | Client | None = None,
+              on_row: Callable[[int, SweepRow], None] | None = None) -> list[SweepRow]:
+    """Run the points of :func:`sweep_scenarios` and return their rows in grid order.
 
+    Args:
+        points: ``(point, scenario)`` pairs.
+        kinematics_only: skip the inverse dynamics, the QP and the energy.
+        workers: local worker processes when more than one (see :mod:`hexlab.engine`).
+        scheduler: a Dask scheduler (``tcp://HOST:PORT`` or a ``distributed.Client``) to run the
+            points on instead.
+        on_row: called with ``(index, row)`` as each point finishes, in the order they finish.
 
-def _run_point(scenario: Scenario, kinematics_only: bool) -> tuple[dict[str, Any] | None, str | None]:
-    """One point: ``(summary, None)``, or ``(None, message)`` when a foothold is out of reach."""
-    try:
-        return simulate(scenario, kinematics_only=kinematics_only).summary, None
-    except UnreachableFootError as err:
-        return None, str(err)
+    Unreachable points, and points whose workers died again and again, are kept as rows with
+    their error.
+    """
+    rows: list[SweepRow | None] = [None] * len(points)
+    for index, (summary, error) in run_points([scenario for _, scenario in points], kinematics_only=kinematics_only,
+                                             workers=workers, scheduler=scheduler):
+        rows[index] = row = SweepRow(points[index][0], summary, error)
+        if on_row is not None:
+            on_row(index, row)
+    return [row for row in rows if row is not None]
 
 
 @dataclass(frozen=True)

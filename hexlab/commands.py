@@ -5,13 +5,19 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import ValidationError
 
 from hexlab import presets
 from hexlab.cli_common import EXIT_IMPOSSIBLE, CliError, command
 from hexlab.scenario import Scenario, describe_errors, parse_value
+from hexlab.tables import flatten_summary
+
+if TYPE_CHECKING:
+    from hexlab.sweep import SweepRow
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -44,7 +50,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     _scenario_options(sweep)
     sweep.add_argument("--grid", action="append", required=True, metavar="PATH=V1,V2,...",
                        help="values of one field, e.g. motion.speed=0.05,0.1; several --grid make a product")
-    sweep.add_argument("--workers", type=int, default=1, metavar="N", help="worker processes (default 1)")
+    add_engine_options(sweep)
     sweep.add_argument("--out", type=Path, help="write the table (.csv, .parquet or .json)")
     sweep.set_defaults(run=_cmd_sweep)
 
@@ -186,7 +192,7 @@ SWEEP_COLUMNS_KINEMATICS = ("duration_s", "distance_m", "ssm_min_m", "nesm_min_m
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from hexlab.sweep import run_sweep, sweep_scenarios, sweep_table
+    from hexlab.sweep import sweep_scenarios, sweep_table
     from hexlab.tables import write_table
 
     _check_out(args.out)
@@ -203,18 +209,88 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise CliError(str(err.args[0])) from None
     except ValidationError as err:
         raise CliError("; ".join(describe_errors(err))) from None
-    if not 1 <= args.workers <= 64:
-        raise CliError(f"--workers = {args.workers}: must lie in [1, 64]")
-    rows = run_sweep(points, kinematics_only=args.kinematics_only, workers=args.workers)
+    results = SWEEP_COLUMNS_KINEMATICS if args.kinematics_only else SWEEP_COLUMNS
+
+    def line(point: dict[str, object], summary: dict[str, object] | None, error: str | None) -> str:
+        cells = " ".join(_cell(point[c]) for c in grid)
+        if error:
+            return f"{cells}   error: {error}"
+        flat = flatten_summary(summary or {})
+        return " ".join([cells, *(_cell(flat.get(c)) for c in results)])
+
+    header = " ".join(f"{c:>16}" for c in [*grid, *results])
+    rows, interrupted = run_many(points, args, desc="sweep", kinematics_only=args.kinematics_only,
+                                 header=header, line=line)
     columns, table = sweep_table(rows, list(grid))
     if args.out:
         write_table(args.out, columns, table)
-    results = SWEEP_COLUMNS_KINEMATICS if args.kinematics_only else SWEEP_COLUMNS
-    print(" ".join(f"{c:>16}" for c in [*grid, *results]))
-    for row, values in zip(rows, table):
-        cells = " ".join(_cell(values[c]) for c in grid)
-        print(f"{cells}   error: {row.error}" if row.error else " ".join([cells, *(_cell(values[c]) for c in results)]))
+    if interrupted:
+        done = sum(row.error != NOT_RUN for row in rows)
+        kept = f"; they are in {args.out}, the others marked '{NOT_RUN}'" if args.out else ""
+        raise CliError(f"interrupted after {done} of {len(rows)} points{kept}", EXIT_INTERRUPTED)
+    print(header)
+    for row in rows:
+        print(line(row.point, row.summary, row.error))
     return EXIT_IMPOSSIBLE if all(row.error for row in rows) else 0
+
+
+NOT_RUN = "not run: interrupted"
+EXIT_INTERRUPTED = 130
+
+
+def add_engine_options(parser: argparse.ArgumentParser) -> None:
+    """``--workers``, ``--scheduler`` and ``--quiet``: where many runs execute and whether to show them."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, metavar="N",
+                       help="local worker processes (default 1: the points run one after the other here)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run the points on this Dask cluster (dask scheduler / dask worker; the cluster extra)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no rows on stderr as points finish")
+
+
+def run_many(points: list[tuple[dict[str, object], Scenario]], args: argparse.Namespace, *, desc: str,
+             kinematics_only: bool = False, header: str | None = None,
+             line: Callable[[dict[str, object], dict[str, object] | None, str | None], str] | None = None,
+             ) -> tuple[list[SweepRow], bool]:
+    """Run ``points`` on the engine of ``args`` (``--workers``, ``--scheduler``) with a progress bar
+    on stderr (unless ``--quiet``) and each finished row written above it by ``line``.
+
+    Returns the rows in grid order and whether Ctrl-C stopped the run (the points not run then
+    carry the error :data:`NOT_RUN`). A cluster that cannot be used is a :class:`CliError`.
+    """
+    from hexlab.errors import ClusterError, MissingExtraError
+    from hexlab.progress import Progress
+    from hexlab.sweep import SweepRow, run_sweep
+
+    if not 1 <= args.workers <= 64:
+        raise CliError(f"--workers = {args.workers}: must lie in [1, 64]")
+    if args.scheduler is not None:
+        from hexlab.engine import check_address
+
+        try:
+            check_address(args.scheduler)
+        except ClusterError as err:
+            raise CliError(f"--scheduler {args.scheduler}: {err}") from None
+    finished: dict[int, SweepRow] = {}
+    interrupted = False
+    with Progress(len(points), desc=desc, quiet=args.quiet) as progress:
+        if header and line:
+            progress.note(header)
+
+        def on_row(index: int, row: SweepRow) -> None:
+            finished[index] = row
+            progress.advance(line(row.point, row.summary, row.error) if line else None)
+
+        try:
+            run_sweep(points, kinematics_only=kinematics_only, workers=args.workers, scheduler=args.scheduler,
+                      on_row=on_row)
+        except (ClusterError, MissingExtraError) as err:
+            message = f"--scheduler {args.scheduler}: {err}" if isinstance(err, ClusterError) else str(err)
+            raise CliError(message) from None
+        except KeyboardInterrupt:
+            interrupted = True
+    return [finished.get(i) or SweepRow(point, None, NOT_RUN) for i, (point, _) in enumerate(points)], interrupted
 
 
 def _cell(value: object) -> str:

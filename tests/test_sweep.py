@@ -94,3 +94,17 @@ def test_tables_round_trip_in_every_format(tmp_path: Path, suffix: str) -> None:
     assert [r["stance.body_height"] for r in back] == [0.1, 0.2]
     assert back[0]["error"] is None and "cannot reach" in back[1]["error"]
     assert back[0]["nesm_min_m"] == pytest.approx(table[0]["nesm_min_m"]) and back[1]["nesm_min_m"] is None
+
+
+def test_cli_sweep_streams_rows_and_progress_on_stderr() -> None:
+    run = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", "motion.speed=0.06,0.1,0.14",
+               "--kinematics-only", "--workers", "2")
+    assert run.returncode == 0, run.stderr
+    printed = run.stdout.splitlines()[1:]  # the table on stdout, in grid order
+    assert [line.split()[0] for line in printed] == ["0.06", "0.1", "0.14"]
+    streamed = [line for line in run.stderr.splitlines() if not line.startswith(("sweep:", " " * 4 + "motion"))]
+    assert sorted(streamed) == sorted(printed)  # each row as it finished, in any order
+    assert run.stderr.splitlines()[-1].startswith("sweep: 3/3 points, ") and " left" in run.stderr
+    quiet = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", "motion.speed=0.06,0.1,0.14",
+                 "--kinematics-only", "--quiet")
+    assert quiet.stderr == "" and quiet.stdout == run.stdout

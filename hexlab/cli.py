@@ -89,9 +89,10 @@ def _parser() -> argparse.ArgumentParser:
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
 
-    from hexlab import commands  # the scenario-level commands (imported when the parser is built)
+    from hexlab import commands, report_commands  # the scenario-level commands (imported when the parser is built)
 
     commands.register(sub)
+    report_commands.register(sub)
     return parser
 
 

@@ -1,0 +1,116 @@
+"""A figure of any table of runs (a sweep's, a REST job's, the chapter-4 study's): one key against
+one column, one line per value of a third (``hue``), with the units the scenario and the summary
+keys carry.
+
+As in the study's figures, hollow markers are runs with infeasible or tipping steps and an ✕ at
+the foot of the axis is a run without values (out of reach). Used by ``hexlab plot``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from hexlab.errors import InputError, require
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+_UNIT = re.compile(r"\(([^()\s]{1,10})\)")
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A table written by hexlab (.csv or .parquet; .json as written by ``write_table``)."""
+    pandas = require("pandas", "reading a table", "report")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return pandas.read_csv(path)
+    if suffix == ".parquet":
+        return pandas.read_parquet(path)
+    if suffix == ".json":
+        import json
+
+        data = json.loads(path.read_text())
+        return pandas.DataFrame(data["rows"], columns=data["columns"])
+    raise InputError(f"{path}: the extension must be .csv, .parquet or .json", argument="table", value=str(path))
+
+
+def label(name: str) -> str:
+    """``name`` with its unit: a summary key's from the column reference, a scenario path's from
+    its description (``motion.speed (m/s)``); the bare name when none is known."""
+    from hexlab.columns import SUMMARY, describe
+    from hexlab.scenario import schema_rows
+
+    try:
+        unit = describe(name, SUMMARY).unit
+    except InputError:
+        meaning = {path: text for path, _, _, text in schema_rows()}.get(name, "")
+        found = _UNIT.search(meaning)
+        unit = found.group(1) if found else ""
+    return f"{name} ({unit})" if unit and unit not in ("1", "bool") else f"{name} (–)" if unit == "1" else name
+
+
+def plot_table(frame: pd.DataFrame, x: str, y: str, path: Path, hue: str | None = None,
+               title: str | None = None) -> Path:
+    """Draw ``y`` against ``x`` (one line per value of ``hue``) into ``path`` (.png or .svg).
+
+    Raises:
+        hexlab.errors.InputError: a column that is missing or not numeric, or an ``x`` that repeats
+            within a line (another column varies: name it as ``hue``).
+    """
+    for option, name in (("x", x), ("y", y), ("hue", hue)):
+        if name is not None and name not in frame.columns:
+            shown = ", ".join(map(str, frame.columns[:12])) + (", …" if len(frame.columns) > 12 else "")
+            raise InputError(f"--{option} {name}: no such column (columns: {shown})", argument=option, value=name)
+    pandas = require("pandas", "plotting a table", "report")
+    mpl_figure = require("matplotlib.figure", "plotting a table", "report")
+    for option, name in (("x", x), ("y", y)):
+        if not pandas.api.types.is_numeric_dtype(frame[name]) and frame[name].notna().any():
+            raise InputError(f"--{option} {name}: the column is not numeric", argument=option, value=name)
+    groups = [(None, frame)] if hue is None else sorted(frame.groupby(hue, dropna=False), key=lambda g: _key(g[0]))
+    fig = mpl_figure.Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    for value, group in groups:
+        if group[x].duplicated().any():
+            raise InputError(f"--x {x}: values repeat within a line ({len(group)} rows, {group[x].nunique()} values of "
+                             f"{x}): another column varies; name it with --hue", argument="x", value=x)
+        group = group.sort_values(x)
+        name = None if hue is None else f"{hue} = {_text(value)}"
+        failed = _failed(group)
+        ys = group[y].where(~failed)
+        (line,) = ax.plot(group[x], ys, marker="o", ms=5, label=name)
+        infeasible = ~failed & (group["feasible"] == False) if "feasible" in group else None  # noqa: E712
+        if infeasible is not None and infeasible.any():
+            ax.plot(group[x][infeasible], ys[infeasible], ls="none", marker="o", ms=5, mfc="white",
+                    color=line.get_color())
+        if failed.any():
+            ax.plot(group[x][failed], [0.04] * int(failed.sum()), ls="none", marker="x", ms=8, mew=2,
+                    color=line.get_color(), transform=ax.get_xaxis_transform(), clip_on=False)
+    ax.set_xlabel(label(x))
+    ax.set_ylabel(label(y))
+    ax.grid(alpha=0.3)
+    if hue is not None:
+        ax.legend(fontsize=8)
+    ax.set_title(title or f"{y} against {x}", fontsize=10)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _failed(group: pd.DataFrame) -> pd.Series:
+    """Rows without values: an error message, or no summary at all."""
+    if "error" not in group:
+        return group.index.to_series().map(lambda _: False)
+    return group["error"].map(lambda e: isinstance(e, str) and e != "")
+
+
+def _key(value: Any) -> tuple[int, Any]:
+    """Sort numbers numerically, then everything else as text (NaN last)."""
+    if isinstance(value, (int, float)) and not (isinstance(value, float) and math.isnan(value)):
+        return (0, value)
+    return (1, str(value))
+
+
+def _text(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)

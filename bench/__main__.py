@@ -1,6 +1,6 @@
 """``python -m bench``: every benchmark, each printing its own table of medians."""
 
-from bench import pipeline_bench
+from bench import pipeline_bench, sweep_bench
 
 pipeline_bench.main()
 try:
@@ -15,3 +15,4 @@ except ImportError:  # the live-lab benchmark needs the server package
     pass
 else:
     lab_bench.main()
+sweep_bench.main()  # sweep throughput at 1 and 2 workers: a few minutes

@@ -114,7 +114,7 @@ STUDIES: dict[str, dict[str, Axis]] = {
         "crab": _field("gait.stroke", "body stroke along x, s0 (m)", 0.01, 0.05, 1.0 / SIN_CRAB),
         "turning": _field("gait.stroke", "arc stroke s0c (m)", 0.06, 0.15),
     },
-    "height": {key: _field("stance.body_height", "trunk height z_P0 (m)", 0.07, 0.12) for key in MOTIONS},
+    "height": {key: _field("stance.body_height", "trunk height over the feet (m)", 0.07, 0.12) for key in MOTIONS},
     "offset": {key: _field("stance.spread", "leg offset l_i (m)", 0.16, 0.21) for key in MOTIONS},
     "geometry": {key: _field("robot.middle_hip_shift", "middle-hip shift x (m)", 0.0, 0.10) for key in MOTIONS},
     "crab_angle": {"crab": Axis("crab angle θc (deg)", 20.0, 90.0, lambda v: {"motion.crab_angle_deg": v})},

@@ -12,6 +12,7 @@ the web layer (``server/``, FastAPI, uvicorn, viser). The public surface::
 """
 
 from hexlab import presets
+from hexlab import vp as _vp_module  # noqa: F401  (see the note on hexlab.vp below)
 from hexlab.errors import (
     HexlabError,
     InfeasibleRunError,
@@ -27,6 +28,10 @@ from hexlab.robot import Robot, book_robot
 from hexlab.runs import scenario_of, simulate, sweep, vp
 from hexlab.scenario import Scenario
 from hexlab.sweep import SweepTable
+
+# hexlab.vp and hexlab.sweep are functions named like submodules. Both submodules are loaded above,
+# before the functions are bound, so a later `import hexlab.vp` finds the module loaded and no longer
+# rebinds hexlab.vp to it (which made hexlab.vp(...) fail once anything had imported hexlab.vp).
 
 __version__ = "0.1.0"
 

@@ -90,3 +90,13 @@ def test_the_virtual_prototype_from_python() -> None:
     run = hexlab.vp("tripod-flat", gait__cycles=1)
     assert run.report["tipped"] is False and abs(run.report["sum_fz_mean_rel"]) < 0.005
     assert run.result.summary["feasible"] is True and "vp_f1_z" in run.series
+
+
+def test_importing_the_submodules_keeps_the_functions() -> None:
+    import subprocess
+    import sys
+
+    code = ("import hexlab; from hexlab.vp import REPORT_KEYS; import hexlab.sweep, hexlab.vp; "
+            "print(hexlab.vp.__module__, hexlab.sweep.__module__)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert run.stdout.split() == ["hexlab.runs", "hexlab.runs"], run.stderr

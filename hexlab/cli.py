@@ -27,6 +27,8 @@ EPILOG = """examples:
   hexlab presets
   hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.csv
   hexlab sweep --preset tripod-flat --grid motion.speed=0.05,0.1 --out sweep.csv
+  hexlab plot sweep.csv --x motion.speed --y P_av_W -o speed.png
+  hexlab study chapter4 --quick --workers 2 --out study/
   hexlab schema
   hexlab serve
 

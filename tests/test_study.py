@@ -110,14 +110,16 @@ def test_verdicts_follow_from_the_table(study: Path) -> None:
         for duty in DUTY_FACTORS:
             line = mine[np.isclose(mine.duty_factor, duty, atol=1e-3)].sort_values("value")
             y = line[key].to_numpy(float) * MEASURES[key][2]
+            curves.append(y)
+            y = y[np.isfinite(y)]  # out of reach: no value
             steps, tol = np.diff(y), 0.01 * np.max(np.abs(y))
             expected = {True: INCREASES, False: DECREASES}[bool(y[-1] > y[0])] if abs(y[-1] - y[0]) > tol else FLAT
             if expected == INCREASES and np.any(steps < -tol) or expected == DECREASES and np.any(steps > tol) \
                     or expected == FLAT and np.any(np.abs(steps) > tol):
                 expected = MIXED
             assert verdict[f"hexlab_df{round(duty, 4):g}"] == expected, verdict
-            curves.append(y)
-        rising = np.all(np.diff(np.array(curves), axis=0) > 0.01 * np.max(np.abs(curves), axis=0), axis=0)
+        table_y = np.array(curves)[:, np.all(np.isfinite(curves), axis=0)]
+        rising = np.all(np.diff(table_y, axis=0) > 0.01 * np.max(np.abs(table_y), axis=0), axis=0)
         assert int(verdict["df_ordered"]) == int(rising.sum())
         assert int(verdict["infeasible_points"]) == int((mine.feasible == False).sum())  # noqa: E712
 

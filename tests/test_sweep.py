@@ -108,3 +108,23 @@ def test_cli_sweep_streams_rows_and_progress_on_stderr() -> None:
     quiet = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", "motion.speed=0.06,0.1,0.14",
                  "--kinematics-only", "--quiet")
     assert quiet.stderr == "" and quiet.stdout == run.stdout
+
+
+def test_cli_sweep_interrupted_keeps_the_finished_rows(tmp_path: Path) -> None:
+    import signal
+
+    out = tmp_path / "part.csv"
+    speeds = ",".join(f"{0.04 + 0.01 * k:.2f}" for k in range(12))
+    run = subprocess.Popen([sys.executable, "-m", "hexlab.cli", "sweep", "--preset", "tripod-flat", "--grid",
+                            f"motion.speed={speeds}", "--out", str(out)], cwd=ROOT, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert run.stderr is not None
+    while not run.stderr.readline().startswith("sweep: 1/12 points"):  # the first point is back
+        pass
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode == 130
+    assert err.splitlines()[-1].startswith("hexlab: error: interrupted after ")
+    errors = [row["error"] for row in csv.DictReader(out.open())]
+    assert len(errors) == 12 and errors[0] == "" and errors[-1] == "not run: interrupted"

@@ -28,6 +28,11 @@ from hexlab.runs import scenario_of, simulate, sweep, virtual_prototype
 from hexlab.scenario import Scenario
 from hexlab.sweep import SweepTable
 
+# hexlab.simulate and hexlab.sweep are functions named like submodules: both submodules are loaded
+# (through hexlab.runs) before the functions are bound, so a later `import hexlab.sweep` finds the
+# module loaded and does not rebind the name. The virtual prototype's function is named apart from
+# its lazily imported module hexlab.vp.
+
 __version__ = "0.1.0"
 
 __all__ = ["HexlabError", "InfeasibleRunError", "InputError", "JobQueueFullError", "MissingExtraError", "Result",

@@ -27,6 +27,8 @@ EPILOG = """examples:
   hexlab presets
   hexlab simulate --preset tripod-flat --set gait.duty_factor=0.75 --out run.csv
   hexlab sweep --preset tripod-flat --grid motion.speed=0.05,0.1 --out sweep.csv
+  hexlab plot sweep.csv --x motion.speed --y P_av_W -o speed.png
+  hexlab study chapter4 --quick --workers 2 --out study/
   hexlab schema
   hexlab serve
 
@@ -89,9 +91,10 @@ def _parser() -> argparse.ArgumentParser:
     meshes.add_argument("-o", "--output", type=Path, default=None, help="folder (default assets/meshes)")
     meshes.set_defaults(run=_cmd_export_meshes)
 
-    from hexlab import commands  # the scenario-level commands (imported when the parser is built)
+    from hexlab import commands, report_commands  # the scenario-level commands (imported when the parser is built)
 
     commands.register(sub)
+    report_commands.register(sub)
     return parser
 
 

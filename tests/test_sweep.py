@@ -94,3 +94,37 @@ def test_tables_round_trip_in_every_format(tmp_path: Path, suffix: str) -> None:
     assert [r["stance.body_height"] for r in back] == [0.1, 0.2]
     assert back[0]["error"] is None and "cannot reach" in back[1]["error"]
     assert back[0]["nesm_min_m"] == pytest.approx(table[0]["nesm_min_m"]) and back[1]["nesm_min_m"] is None
+
+
+def test_cli_sweep_streams_rows_and_progress_on_stderr() -> None:
+    run = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", "motion.speed=0.06,0.1,0.14",
+               "--kinematics-only", "--workers", "2")
+    assert run.returncode == 0, run.stderr
+    printed = run.stdout.splitlines()[1:]  # the table on stdout, in grid order
+    assert [line.split()[0] for line in printed] == ["0.06", "0.1", "0.14"]
+    streamed = [line for line in run.stderr.splitlines() if not line.startswith(("sweep:", " " * 4 + "motion"))]
+    assert sorted(streamed) == sorted(printed)  # each row as it finished, in any order
+    assert run.stderr.splitlines()[-1].startswith("sweep: 3/3 points, ") and " left" in run.stderr
+    quiet = _cli("--preset", "tripod-flat", "--set", "gait.cycles=1", "--grid", "motion.speed=0.06,0.1,0.14",
+                 "--kinematics-only", "--quiet")
+    assert quiet.stderr == "" and quiet.stdout == run.stdout
+
+
+def test_cli_sweep_interrupted_keeps_the_finished_rows(tmp_path: Path) -> None:
+    import signal
+
+    out = tmp_path / "part.csv"
+    speeds = ",".join(f"{0.04 + 0.01 * k:.2f}" for k in range(12))
+    run = subprocess.Popen([sys.executable, "-m", "hexlab.cli", "sweep", "--preset", "tripod-flat", "--grid",
+                            f"motion.speed={speeds}", "--out", str(out)], cwd=ROOT, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert run.stderr is not None
+    while not run.stderr.readline().startswith("sweep: 1/12 points"):  # the first point is back
+        pass
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode == 130
+    assert err.splitlines()[-1].startswith("hexlab: error: interrupted after ")
+    errors = [row["error"] for row in csv.DictReader(out.open())]
+    assert len(errors) == 12 and errors[0] == "" and errors[-1] == "not run: interrupted"

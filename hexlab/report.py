@@ -193,13 +193,19 @@ def _marked(figure: Figure, rows: list[dict[str, Any]]) -> str:
         for r in sorted((r for r in rows if r["study"] == figure.study and r["motion"] == motion),
                         key=lambda r: (r["duty_factor"], r["value"])):
             if r.get("error") or not r.get("feasible"):
-                why = r.get("error") or (r.get("warnings") or "infeasible").split("; ")[0]
+                why = r.get("error") or _reason(r.get("warnings") or "")
                 kind = "out of reach" if r.get("error") else "infeasible"
                 items.append(f"<li>{html.escape(MOTIONS[motion].title)}, {DF_STYLE[round(r['duty_factor'], 4)][2]}, "
                              f"{html.escape(axis.label)} = {r['value']:g}: <b>{kind}</b>: {html.escape(why)}</li>")
     if not items:
         return "<p>Every point of this figure is feasible and within reach.</p>"
     return f"<details><summary>{len(items)} marked points</summary><ul>{''.join(items)}</ul></details>"
+
+
+def _reason(warnings: str) -> str:
+    """The warning that says most of why a run is infeasible: tipping first, then a torque limit."""
+    found = warnings.split("; ")
+    return next((w for kind in ("tipping", "torque") for w in found if w.startswith(kind)), found[0] or "infeasible")
 
 
 _STYLE = """body{font-family:sans-serif;max-width:1100px;margin:auto;padding:0 1em;color:#222}

@@ -52,6 +52,13 @@ below :data:`SLACK_WEIGHT`, so the forces stay (nearly) within friction and torq
 the missing moment, the one a support whose ZMP lies outside cannot give, is what is reported."""
 MU_TOLERANCE = 1e-9
 """Absolute tolerance of the least friction coefficient μ* of :func:`required_mu`."""
+LP_PROX = 1e-3
+"""Proximal weight daqp uses on the μ* programs, which are linear (no quadratic term): daqp solves
+an LP by proximal-point iterations, each a strictly convex QP, and ends on an exact vertex of the
+optimal face. (A tiny ridge ``εI`` in its place biased μ* by up to 1e-6 and let one unit in the last
+place of the inputs move it by as much: daqp's dual of a QP with Hessian ``εI`` is scaled by 1/ε.)"""
+LP_RIDGE = 1e-10
+"""Ridge of the μ* programs for the other qpsolvers solvers, some of which need P positive definite."""
 MU_ITERATIONS = 60
 """Most iterations of :func:`required_mu` (it converges superlinearly, in a few)."""
 MU_CAP = 1e3
@@ -456,7 +463,8 @@ class _FractionalProgram:
     def __init__(self, step: _Step, solver: str) -> None:
         self.step, self.solver = step, solver
         n = step.n
-        self.P = 1e-10 * np.eye(n + 1)
+        exact = solver == "daqp" or step.sides is None  # daqp by proximal points; the cone by Clarabel
+        self.P = np.zeros((n + 1, n + 1)) if exact else LP_RIDGE * np.eye(n + 1)
         self.q = np.zeros(n + 1)
         self.q[n] = 1.0
         self.rows: _DaqpRows | None = None
@@ -528,8 +536,8 @@ class _DaqpRows:
         self.sense[:e] = 5
 
     def solve(self, P: FloatArray, q: FloatArray) -> _Solved | None:
-        """:func:`_qp` with daqp on these rows."""
-        return _daqp(P, q, self.matrix, self.upper, self.lower, self.sense, self.equalities)
+        """:func:`_qp` with daqp on these rows, by proximal-point iterations (:data:`LP_PROX`)."""
+        return _daqp(P, q, self.matrix, self.upper, self.lower, self.sense, self.equalities, eps_prox=LP_PROX)
 
 
 def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_balance: bool) -> _Solved | None:
@@ -646,11 +654,14 @@ def _daqp(
     lower: FloatArray,
     sense: NDArray[np.int32],
     equalities: int,
+    eps_prox: float | None = None,
 ) -> _Solved | None:
     """daqp on ``lower ≤ matrix·x ≤ upper``, the first ``equalities`` rows equalities (sense 5)
     and the others ``≤ upper`` (lower −1e30); Clarabel decides where daqp fails without proving
-    infeasibility. The duals returned are those of the inequality rows."""
-    x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense)
+    infeasibility. ``eps_prox``: daqp's proximal weight (needed where P is singular, e.g. zero).
+    The duals returned are those of the inequality rows."""
+    settings = {} if eps_prox is None else {"eps_prox": eps_prox}
+    x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense, **settings)
     if exitflag == DAQP_INFEASIBLE:
         return None
     if exitflag < 1:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -44,9 +46,10 @@ def test_static_stance_on_a_tilted_plane_needs_tan_theta(robot: Robot, robot_mod
     cone = required_mu(step, ALL, _tilted(theta, model="cone"), 6.0).mu
     pyramid4 = required_mu(step, ALL, _tilted(theta), 6.0).mu
     pyramid8 = required_mu(step, ALL, _tilted(theta, model="pyramid8"), 6.0).mu
-    assert cone == pytest.approx(np.tan(theta), abs=1e-6)
-    assert pyramid4 == pytest.approx(np.sqrt(2.0) * np.tan(theta), abs=1e-6)
-    assert pyramid8 == pytest.approx(np.tan(theta) / np.cos(np.pi / 8), abs=1e-6)
+    assert cone == pytest.approx(np.tan(theta), abs=1e-7)  # Clarabel's interior-point tolerance
+    # the pyramids' programs are linear and solved to a vertex: exact to rounding
+    assert pyramid4 == pytest.approx(np.sqrt(2.0) * np.tan(theta), abs=1e-12)
+    assert pyramid8 == pytest.approx(np.tan(theta) / np.cos(np.pi / 8), abs=1e-12)
 
 
 def test_required_mu_is_the_feasibility_threshold_found_by_bisection(robot: Robot, robot_model: RobotModel) -> None:
@@ -62,6 +65,71 @@ def test_required_mu_is_the_feasibility_threshold_found_by_bisection(robot: Robo
             low, high = (low, mid) if ok else (mid, high)
         assert need == pytest.approx(high, abs=1e-5)
         assert distribute(step, tripod, _tilted(np.radians(12.0), mu=need * 1.001, model=model), 6.0).feasible
+
+
+def _feasible_by_highs(
+    affine: AffineTorques, stance: np.ndarray, feet: FootConstraints, limit: float, mu: float
+) -> bool:
+    """Third route, written apart from hexlab.distribution: is there a foot force F (G0) with the
+    base balance ``A F = b``, ``F·n ≥ 0``, every pyramid face ``d·F_t ≤ μκ F_n`` and
+    ``|V + U F| ≤ τ_max`` on the stance legs? Decided by HiGHS (simplex) to 1e-10 N."""
+    from scipy.linalg import block_diag
+    from scipy.optimize import linprog
+
+    legs = np.flatnonzero(stance)
+    sides = {"pyramid4": 4, "pyramid8": 8}[feet.model]
+    directions, kappa = friction_face_directions(sides)
+    u = block_diag(*affine.U[legs])
+    v = affine.V[legs].reshape(-1)
+    basis = feet.basis[legs]
+    rows = [u, -u, block_diag(*[-b[:, 2][None, :] for b in basis])]
+    rows += [block_diag(*[directions @ b[:, :2].T - mu * kappa * b[:, 2][None, :] for b in basis])]
+    bounds = np.concatenate([limit - v, limit + v, np.zeros(len(legs)), np.zeros(len(legs) * sides)])
+    A = np.concatenate([affine.A_base[leg] for leg in legs], axis=1)
+    tight = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+    found = linprog(
+        np.zeros(3 * len(legs)),
+        A_ub=np.vstack(rows),
+        b_ub=bounds,
+        A_eq=A,
+        b_eq=affine.b_base,
+        bounds=(None, None),
+        method="highs",
+        options=tight,
+    )
+    return bool(found.status == 0)
+
+
+@pytest.mark.parametrize("preset, model", [("bank-crab", "pyramid4"), ("slope-up", "pyramid8")])
+def test_required_mu_of_a_run_is_the_threshold_found_by_highs(
+    preset: str, model: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """μ* of every tenth step of a dynamic run is exact: the step is feasible at μ*·(1 + 1e-9)
+    and not at μ*·(1 − 1e-8) (1e-7 N of friction), decided by another LP solver. (μ* was once
+    biased upward by up to 2e-6: its programs carried a ridge of 1e-10·I that daqp's dual scales
+    by 1e10.) And one unit in the last place of the balance moves μ* by less than 1e-12."""
+    import hexlab.pipeline
+
+    calls: list[tuple] = []
+    real = hexlab.pipeline.distribute
+
+    def recording(affine, stance, feet, limit, **options):  # type: ignore[no-untyped-def]
+        dist = real(affine, stance, feet, limit, **options)
+        calls.append((affine, stance, feet, limit, dist.friction.mu, dist.forces if dist.feasible else None))
+        return dist
+
+    monkeypatch.setattr(hexlab.pipeline, "distribute", recording)
+    simulate(presets.load(preset).with_overrides({"dynamics.friction_model": model}))
+    checked = 0
+    for affine, stance, feet, limit, need, start in calls[::10]:
+        if not np.isfinite(need) or need < 1e-3 or feet.slip_rows is not None:
+            continue
+        assert _feasible_by_highs(affine, stance, feet, limit, need * (1 + 1e-9))
+        assert not _feasible_by_highs(affine, stance, feet, limit, need * (1 - 1e-8))
+        nudged = dataclasses.replace(affine, b_base=affine.b_base * (1 + 2.3e-16))
+        assert required_mu(nudged, stance, feet, limit, start=start).mu == pytest.approx(need, abs=1e-12)
+        checked += 1
+    assert checked >= 15
 
 
 def test_a_support_line_away_from_the_com_tips_by_the_weight_times_the_distance(
@@ -115,6 +183,9 @@ def test_book_332_mu_required_is_the_threshold_of_the_run() -> None:
     below = simulate(base.with_overrides({"terrain.mu": 0.97 * need}))
     assert above.summary["feasible"] is True and below.summary["feasible"] is False
     assert above.summary["mu_required_max"] == pytest.approx(need, abs=1e-5)
+    # at rest on the 30° bank, first and last step: the hand-computed √2·tan 30° (once 6e-7 above)
+    at_rest = low.series["mu_required"][[0, -1]]
+    np.testing.assert_allclose(at_rest, np.sqrt(2.0) * np.tan(np.radians(30.0)), rtol=0, atol=1e-12)
     # the pyramid is inscribed in the cone: the cone needs less, at least cos(π/4) of it
     cone = low.summary["mu_required_cone_max"]
     assert friction_face_directions(4)[1] * need - 1e-6 <= cone <= need

@@ -1,5 +1,7 @@
 """Speed-ups must not change the answers: every series column and summary key of nine runs,
-against a reference written by the code before issue 15's optimisations (docs/performance.md).
+against a reference written by the code before issue 15's optimisations (docs/performance.md),
+its ``mu_required`` and the summary keys made from it rewritten once when the μ* programs became
+exact (they had been biased by up to 2e-6, docs/physics.md "The friction a step needs").
 Columns and keys added since (the electrical energy) are not in the reference; every one that is
 must be there, in the same order, with the same values.
 
@@ -7,9 +9,9 @@ Numbers agree to ``|a − b| ≤ atol + rtol·|b|``, text, flags and ``None`` ex
 1e-9 (:data:`STRICT`) on the platform that wrote the reference (same CPU features, BLAS core and
 library versions, :func:`platform_key`), where an unchanged chain of floating-point operations
 gives the same bits. On another platform the solvers' own tolerances show: with numpy's AVX-512
-kernels off and OpenBLAS on its Haswell core, μ* moves by up to 2e-6 (its Dinkelbach programs
-stop within daqp's tolerances), the softened stage's forces by 1e-7 N and the exact cone's
-(Clarabel, interior point) by 5e-5 N, so there the comparison is to :data:`PORTABLE`. The
+kernels off and OpenBLAS on its Haswell core the softened stage's forces move by 1e-7 N and the
+exact cone's (Clarabel, interior point) by 5e-5 N, so there the comparison is to
+:data:`PORTABLE`. The
 reference, tests/data/performance_reference.npz, is regenerated (only when a change of the
 answers is intended, and then in a commit that says why) with
 

@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     vp.set_defaults(run=_cmd_vp)
 
     serve = command(
-        sub, "serve", "run the REST API and the live lab in one process", "hexlab serve --port 8000 --lab-port 8080"
+        sub, "serve", "run the REST API and the live lab (its own process)", "hexlab serve --port 8000 --lab-port 8080"
     )
     serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="REST port (default 8000)")

@@ -1,8 +1,12 @@
-"""``hexlab serve``: the REST API (uvicorn) and the live lab (viser) in one process.
+"""``hexlab serve``: the REST API (uvicorn) in this process, the live lab (viser) in a child process.
 
-The lab is started through :func:`server.lab.start_lab` when that module imports; the REST app
-then runs in uvicorn on the main thread until SIGINT or SIGTERM, after which the job runner is
-stopped (unfinished jobs are marked ``interrupted``) and the lab is stopped. Exit status 0.
+Two processes so that the lab's playback of many tabs does not hold the API's GIL (docs/api.md,
+"Load"). The lab is started first (:func:`server.lab_process.start_lab_process`) and reports its
+URL, or why it failed, before the banner is printed; the REST API runs without it if it failed.
+The REST app then runs in uvicorn on the main thread until SIGINT or SIGTERM, after which the job
+runner is stopped (unfinished jobs are marked ``interrupted``) and then the lab's process (SIGTERM,
+killed after a few seconds). Exit status 0. The lab's process dies with this one, even on
+``kill -9`` (see :mod:`server.lab_process`).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from server.lab_process import LabProcess, LabStartError, start_lab_process
 from server.rest.settings import LOOPBACK_HOSTS, Settings
 
 log = logging.getLogger("hexlab.server")
@@ -36,16 +41,17 @@ def _client_host(host: str) -> str:
     return f"[{host}]" if ":" in host and not host.startswith("[") else host
 
 
-def _start_lab(host: str, lab_port: int, api_url: str) -> tuple[Any, str]:
-    """Start the live lab; ``(handle or None, what to print)``."""
-    from server.lab.app import start_lab
-
+def _start_lab(host: str, lab_port: int, api_url: str) -> tuple[LabProcess | None, str]:
+    """Start the live lab's process; ``(its handle or None, what to print)``."""
     try:
-        handle = start_lab(host, lab_port, api_url=api_url)
-    except Exception as err:  # the REST API is still useful without the lab
+        lab = start_lab_process(host, lab_port, api_url)
+    except LabStartError as err:  # the REST API is still useful without the lab
+        log.error("the live lab failed to start: %s", err)
+        return None, f"failed to start ({err})"
+    except Exception as err:
         log.exception("the live lab failed to start")
         return None, f"failed to start ({type(err).__name__}: {err})"
-    return handle, str(getattr(handle, "url", f"http://{host}:{lab_port}"))
+    return lab, lab.url
 
 
 def allowed_hosts_for(host: str, given: Sequence[str] = ()) -> tuple[str, ...]:
@@ -65,7 +71,7 @@ def serve(
     allowed_hosts: Sequence[str] = (),
     **settings: Any,
 ) -> None:
-    """Run REST on ``host:port`` and the live lab on ``host:lab_port`` until SIGINT/SIGTERM.
+    """Run REST on ``host:port`` and the live lab (a child process) on ``host:lab_port`` until SIGINT/SIGTERM.
 
     The REST API answers only requests whose ``Host`` header names one of ``allowed_hosts``
     (default: :func:`allowed_hosts_for`), against DNS rebinding.

@@ -46,6 +46,30 @@ def session_processes(sid: int) -> list[tuple[int, str]]:
     return found
 
 
+def parent_pid(pid: int) -> int:
+    """The parent process id of process ``pid``."""
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[2])
+
+
+def listening_pid(port: int) -> int:
+    """The process that holds the TCP socket listening on ``port`` (from /proc/net/tcp and /proc/*/fd)."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for row in Path(table).read_text().splitlines()[1:]:
+            fields = row.split()
+            if int(fields[1].rsplit(":", 1)[1], 16) == port and fields[3] == "0A":  # 0A: LISTEN
+                inodes.add(f"socket:[{fields[9]}]")
+    holders = set()
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        try:
+            if any(os.readlink(fd) in inodes for fd in fd_dir.iterdir()):
+                holders.add(int(fd_dir.parent.name))
+        except (FileNotFoundError, PermissionError, ProcessLookupError):
+            continue
+    assert inodes and len(holders) == 1, f"port {port}: listening sockets {inodes}, held by {holders}"
+    return holders.pop()
+
+
 def start_server(
     data_dir: Path, capture: bool = False, extra: list[str] | None = None
 ) -> tuple[subprocess.Popen[str], str]:

@@ -5,6 +5,7 @@
 #   hexlab-install project       the project, editable (so that assets/ beside it is found)
 set -eu
 offline() { ls /wheels/*.whl >/dev/null 2>&1; }
+extras="--extra server --extra vp --extra optimise --extra cluster --extra report"  # the image's extras, once
 case "$1" in
   uv)
     python3 -m venv /opt/uv
@@ -14,11 +15,11 @@ case "$1" in
   deps)
     if offline; then
       uv venv --quiet /app/.venv
-      uv export --frozen --no-dev --extra server --extra vp --extra optimise --extra cluster --extra report --no-emit-project --no-header --quiet -o /tmp/requirements.txt
+      uv export --frozen --no-dev $extras --no-emit-project --no-header --quiet -o /tmp/requirements.txt
       uv pip install --quiet --python /app/.venv/bin/python --no-index --find-links /wheels --require-hashes \
         -r /tmp/requirements.txt
     else
-      uv sync --frozen --no-dev --extra server --extra vp --extra optimise --extra cluster --extra report --no-install-project
+      uv sync --frozen --no-dev $extras --no-install-project
     fi
     # what runs never reads: C++ headers (cmeel's 200 MB of boost, eigen, pinocchio) and test suites
     site=/app/.venv/lib/python3.11/site-packages
@@ -29,7 +30,7 @@ case "$1" in
     if offline; then
       uv pip install --quiet --python /app/.venv/bin/python --no-index --find-links /wheels --no-deps -e /app
     else
-      uv sync --frozen --no-dev --extra server --extra vp --extra cluster --extra report
+      uv sync --frozen --no-dev $extras
     fi ;;
   *) echo "hexlab-install: unknown step $1" >&2; exit 2 ;;
 esac

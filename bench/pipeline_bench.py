@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from hexlab import presets
 from hexlab.contact import terrain_basis
-from hexlab.distribution import FootConstraints, distribute
+from hexlab.distribution import FootConstraints, distribute, distribute_run
 from hexlab.dynamics import InverseDynamics
 from hexlab.kinematics import inverse_kinematics, joint_accelerations, joint_rates, relative_foot_motion
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
@@ -54,10 +54,10 @@ def _stated_qps(steps: list[Any], contact: np.ndarray, feet: list[FootConstraint
     found: list[tuple] = []
     solve = daqp.solve
 
-    def capture(*args: Any) -> Any:
+    def capture(*args: Any, **settings: Any) -> Any:
         if len(found) == current[0]:
             found.append(tuple(np.array(a, copy=True) for a in args))
-        return solve(*args)
+        return solve(*args, **settings)
 
     current = [0]
     daqp.solve = capture
@@ -84,7 +84,7 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
     else:
         bases = np.broadcast_to(terrain_basis(np.array([0.0, 0.0, 1.0])), (n, 6, 3, 3))
     feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model=scenario.dynamics.friction_model) for k in range(n)]
-    steps = [dyn.step(q[k], v[k], a[k], gammas[k]) for k in range(n)]
+    steps = dyn.steps(q, v, a, gammas)
     qps = _stated_qps(steps, motion.contact, feet, motion.robot.torque_limit)
 
     rot = motion.base_rotation
@@ -104,12 +104,10 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
         joint_accelerations(motion.robot, qq, qd, kdd)
 
     def rnea_all() -> None:
-        for k in range(n):
-            dyn.step(q[k], v[k], a[k], gammas[k])
+        dyn.steps(q, v, a, gammas)
 
     def qp_all() -> None:
-        for k in range(n):
-            distribute(steps[k], motion.contact[k], feet[k], motion.robot.torque_limit)
+        distribute_run(steps, motion.contact, feet, motion.robot.torque_limit)
 
     zeros = np.zeros((n, 3))
 

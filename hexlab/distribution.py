@@ -25,6 +25,7 @@ feet, same torque limits) is feasible.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Literal, NamedTuple
@@ -173,50 +174,30 @@ class Distribution:
 class _Step:
     """The constraint data of one step restricted to its stance legs (k legs, n = 3k unknowns).
 
-    The rows every stage and every μ* program share are built once here, full width (n columns):
-    ``_n_rows`` (s, n) the normals of the static feet, ``_face_rows`` and ``_n_face_rows``
-    (s·sides, n) the pyramid's tangential faces and the normal repeated per face, so that the
-    friction rows at any μ are one subtraction.
+    The rows every stage and every μ* program share are built once, full width (n columns), for
+    all the steps of a run with the same stance at once (:func:`_steps`): ``u_block`` (n, n) and
+    ``v`` (n,) the torque map, ``A`` (6, n) and ``b`` (6,) the base balance, ``normals`` (k, n)
+    the rows ``n_i·F_i``, ``slip`` the slip equalities of the sliding feet, ``_face_rows`` and
+    ``_n_face_rows`` (s·sides, n) the pyramid's tangential faces of the s static feet and their
+    normal repeated per face, so that the friction rows at any μ are one subtraction,
+    ``_load_rows`` (s + s·sides, n) the static feet's normals and faces, ``labels`` the names of
+    the stated problem's rows, ``stated`` its daqp data and ``mu_rows`` those of the μ* programs
+    (pyramid models).
     """
 
-    def __init__(
-        self, affine: AffineTorques, stance: NDArray[np.bool_], feet: FootConstraints, torque_limit: float
-    ) -> None:
-        self.legs = np.flatnonzero(stance)
-        k = len(self.legs)
-        self.n = 3 * k
-        self.limit = torque_limit
-        self.u_block = _block_diag(affine.U[self.legs])
-        self.v = affine.V[self.legs].reshape(-1)
-        self.A = affine.A_base[self.legs].transpose(1, 0, 2).reshape(6, self.n)
-        self.b = affine.b_base
-        self.basis = feet.basis[self.legs]  # (k, 3, 3), columns e1, e2, n
-        self.normals = _block_diag(self.basis[:, None, :, 2])  # (k, n): row i is n_i·F_i
-        self.sides = friction_sides(feet.model)
-        if feet.slip_rows is None:  # every foot holds by static friction
-            self.static, self.sliding = np.arange(k), np.arange(0)
-            static_basis, self._n_rows = self.basis, self.normals
-        else:
-            sliding = feet.sliding(self.legs)
-            self.static = np.flatnonzero(~sliding)  # indices into legs with static friction
-            self.sliding = np.flatnonzero(sliding)
-            static_basis, self._n_rows = self.basis[self.static], self.normals[self.static]
-        self.slip = (
-            _block_rows(feet.slip_rows[self.legs[self.sliding]], self.sliding, k)
-            if feet.slip_rows is not None and len(self.sliding)
-            else np.zeros((0, self.n))
-        )
-        self._n_static = static_basis[:, :, 2]  # (s, 3)
-        # least normal load (N) of _ratio_scale: a thousandth of the mean load per foot
-        self.load_floor = max(1e-3 * max(abs(f) for f in self.b[:3].tolist()) / max(k, 1), 1e-6)
-        if self.sides is None:
-            self._faces, self.kappa = np.zeros((len(self.static), 0, 3)), 1.0
-        else:
-            directions, self.kappa = friction_face_directions(self.sides)
-            self._faces = np.einsum("fj,sij->sfi", directions, static_basis[:, :, :2])  # (s, sides, 3)
-            self._face_rows = _block_rows(self._faces, self.static, k)
-            self._n_face_rows = np.repeat(self._n_rows, self.sides, axis=0)
-        self._tangents = np.swapaxes(static_basis[:, :, :2], 1, 2)  # (s, 2, 3)
+    def __init__(self, batch: _Batch, i: int) -> None:
+        self.legs, self.n, self.limit = batch.legs, batch.n, batch.limit
+        self.sides, self.kappa, self.static, self.sliding = batch.sides, batch.kappa, batch.static, batch.sliding
+        self.u_block, self.v, self.A, self.b = batch.u_block[i], batch.v[i], batch.A[i], batch.b[i]
+        self.normals, self.slip = batch.normals[i], batch.slip[i]
+        self._n_static, self._tangents = batch.n_static[i], batch.tangents[i]
+        self._face_rows, self._n_face_rows = batch.face_rows[i], batch.n_face_rows[i]
+        self._load_rows = batch.load_rows[i]
+        self.labels = batch.labels
+        self.load_floor = float(batch.load_floor[i])
+        self.P, self.q = batch.P[i], batch.q[i]
+        self.stated = None if batch.stated is None else batch.stated.row(i)
+        self.mu_rows = None if batch.mu_rows is None else batch.mu_rows.row(i)
 
     # ---- rows ----------------------------------------------------------------------------
     def friction_rows(self, mu: float, out: FloatArray | None = None) -> FloatArray:
@@ -234,19 +215,8 @@ class _Step:
         return np.vstack([self.u_block, -self.u_block]), np.concatenate([self.limit - self.v, self.limit + self.v])
 
     def objective(self) -> tuple[FloatArray, FloatArray]:
-        """``½ FᵀPF + qᵀF`` = ½|τ|² + ridge (up to a constant)."""
-        return self.u_block.T @ self.u_block + _ridge(self.n), self.u_block.T @ self.v
-
-    def hard_label(self, row: int) -> str:
-        """Name of row ``row`` of the stated problem, in :func:`_solve_stage`'s order: each foot's
-        unilateral row, the upper and lower torque rows, the friction faces (or cones)."""
-        k = len(self.legs)
-        if row < k:
-            return f"L{self.legs[row] + 1} lift-off"
-        if row < k + 2 * self.n:
-            r = (row - k) % self.n
-            return f"L{self.legs[r // 3] + 1} {JOINT_NAMES[r % 3]} torque"
-        return f"L{self.legs[self.static[(row - k - 2 * self.n) // (self.sides or 1)]] + 1} friction"
+        """``½ FᵀPF + qᵀF`` = ½|τ|² + ridge (up to a constant); read-only by convention."""
+        return self.P, self.q
 
     def cone_label(self, cone: int) -> str:
         """Name of cone constraint ``cone`` (the cone model), one per static foot."""
@@ -257,27 +227,28 @@ class _Step:
         """Normal force F_n (N) and tangential measure (N) of each static foot under forces x: the
         largest face component ``max_d d·F_t / κ`` for a pyramid, ``|F_t|`` for the cone, so that
         the foot holds at μ iff ``tangential ≤ μ F_n``."""
-        return self._loads(x.reshape(-1, 3)[self.static])
-
-    def _loads(self, forces: FloatArray) -> tuple[FloatArray, FloatArray]:
-        normal = np.einsum("si,si->s", self._n_static, forces)
+        s = len(self.static)
         if self.sides is None:
+            forces = x.reshape(-1, 3)[self.static]
             tangential = np.linalg.norm(np.einsum("sji,si->sj", self._tangents, forces), axis=1)
-        else:
-            tangential = np.einsum("sfi,si->sf", self._faces, forces).max(axis=1) / self.kappa
-        return normal, tangential
+            return np.einsum("si,si->s", self._n_static, forces), tangential
+        loads = self._load_rows @ x  # the normals, then the faces
+        return loads[:s], loads[s:].reshape(s, self.sides).max(axis=1) / self.kappa
 
-    def largest_ratio(self, x: FloatArray) -> float:
-        """The largest friction ratio (μ in the step's model) of the static feet under forces x;
-        a foot carrying less than :data:`TOLERANCE` N is unloaded and needs no friction."""
+    def largest_ratio(self, x: FloatArray) -> tuple[float, FloatArray]:
+        """The largest friction ratio (μ in the step's model) of the static feet under forces x,
+        and the scale of each foot's friction row in the next μ* program, κ·F_n floored (N) so
+        that an unloaded foot keeps a usable row. A foot carrying less than :data:`TOLERANCE` N
+        is unloaded and needs no friction."""
+        normal, tangential = self.loads(x)
         forces = x.reshape(-1, 3)[self.static]
-        normal, tangential = self._loads(forces)
-        sizes = np.sqrt((forces * forces).sum(axis=1))
-        largest = 0.0
-        for f_n, f_t, size in zip(normal.tolist(), tangential.tolist(), sizes.tolist()):
-            if size > TOLERANCE:
-                largest = max(largest, f_t / f_n if f_n > 0.0 else MU_CAP)
-        return min(largest, MU_CAP)
+        loaded = np.einsum("si,si->s", forces, forces) > TOLERANCE * TOLERANCE
+        ratios = [
+            f_t / f_n if f_n > 0.0 else MU_CAP
+            for f_n, f_t, big in zip(normal.tolist(), tangential.tolist(), loaded.tolist())
+            if big
+        ]
+        return min(max(0.0, *ratios), MU_CAP), self.kappa * np.maximum(normal, self.load_floor)
 
     # ---- diagnostics -----------------------------------------------------------------------
     def violations(self, x: FloatArray, mu: float) -> list[Violation]:
@@ -312,6 +283,138 @@ class _Step:
         return found
 
 
+class _DaqpProblem(NamedTuple):
+    """daqp's constraints ``lower ≤ matrix·x ≤ upper`` (the first ``equalities`` rows equalities,
+    sense 5; the others ``≤ upper``, lower −1e30), of one step or, on a leading axis, of a batch."""
+
+    matrix: FloatArray
+    upper: FloatArray
+    lower: FloatArray
+    sense: NDArray[np.int32]
+    equalities: int
+
+    def row(self, i: int) -> _DaqpProblem:
+        """Step ``i`` of a batch (views: writes go to the batch's arrays)."""
+        return _DaqpProblem(self.matrix[i], self.upper[i], self.lower[i], self.sense, self.equalities)
+
+
+class _Batch:
+    """The rows of :class:`_Step` for m steps with the same stance legs, sliding feet, friction
+    model and μ, each on a leading axis of length m (numpy does the m steps in one call)."""
+
+    def __init__(
+        self, affines: Sequence[AffineTorques], feet: Sequence[FootConstraints], stance: NDArray[np.bool_], limit: float
+    ) -> None:
+        m, first = len(affines), feet[0]
+        self.legs = legs = np.flatnonzero(stance)
+        k = len(legs)
+        self.n = n = 3 * k
+        self.limit = limit
+        self.u_block = _block_diag(np.stack([a.U for a in affines])[:, legs])  # (m, n, n)
+        self.v = np.stack([a.V for a in affines])[:, legs].reshape(m, n)
+        self.A = np.stack([a.A_base for a in affines])[:, legs].transpose(0, 2, 1, 3).reshape(m, 6, n)
+        self.b = np.stack([a.b_base for a in affines])
+        basis = np.stack([f.basis for f in feet])[:, legs]  # (m, k, 3, 3), columns e1, e2, n
+        self.normals = _block_diag(basis[:, :, None, :, 2])  # (m, k, n): row i is n_i·F_i
+        self.sides = friction_sides(first.model)
+        sliding = first.sliding(legs)
+        self.static, self.sliding = np.flatnonzero(~sliding), np.flatnonzero(sliding)
+        if len(self.sliding):
+            # a sliding foot has slip rows: every step of the batch has them
+            rows = np.stack([f.slip_rows for f in feet if f.slip_rows is not None])[:, legs[self.sliding]]
+            self.slip = _block_rows(rows, self.sliding, k)
+        else:
+            self.slip = np.zeros((m, 0, n))
+        static_basis = basis[:, self.static]
+        n_rows = self.normals[:, self.static]
+        self.n_static = static_basis[..., 2]  # (m, s, 3)
+        # least normal load (N) of a μ* row scale (largest_ratio): a thousandth of the mean load per foot
+        self.load_floor = np.maximum(1e-3 * np.abs(self.b[:, :3]).max(axis=1) / max(k, 1), 1e-6)
+        self.tangents = np.swapaxes(static_basis[..., :2], -1, -2)  # (m, s, 2, 3)
+        u_t = np.swapaxes(self.u_block, -1, -2)
+        self.P, self.q = u_t @ self.u_block + _ridge(n), (u_t @ self.v[..., None])[..., 0]
+        self.stated: _DaqpProblem | None = None
+        self.mu_rows: _DaqpProblem | None = None
+        if self.sides is None:
+            self.kappa = 1.0
+            self.face_rows = self.n_face_rows = self.load_rows = np.zeros((m, 0, n))
+            self.labels = self._labels()
+            return
+        directions, self.kappa = friction_face_directions(self.sides)
+        faces = np.einsum("fj,msij->msfi", directions, static_basis[..., :2])  # (m, s, sides, 3)
+        self.face_rows = _block_rows(faces, self.static, k)
+        self.n_face_rows = np.repeat(n_rows, self.sides, axis=1)
+        self.load_rows = np.concatenate([n_rows, self.face_rows], axis=1)  # (m, s + s·sides, n)
+        self.labels = self._labels()
+        if k:
+            self.stated, self.mu_rows = self._stated(first.mu), self._mu_rows()
+
+    def _labels(self) -> list[str]:
+        """Names of the stated problem's inequality rows, in :func:`_solve_stage`'s order: each
+        foot's unilateral row, the upper and lower torque rows, the friction faces (pyramids)."""
+        legs = [f"L{leg + 1}" for leg in self.legs.tolist()]
+        torque = [f"{legs[r // 3]} {JOINT_NAMES[r % 3]} torque" for r in range(self.n)]
+        friction = [f"{legs[j]} friction" for j in self.static.tolist() for _ in range(self.sides or 0)]
+        return [f"{leg} lift-off" for leg in legs] + torque + torque + friction
+
+    def _stated(self, mu: float) -> _DaqpProblem:
+        """The stated problem's rows: balance and slip equalities, ``F·n ≥ 0``, the upper and
+        lower torque limits, the friction faces at μ (the order of :meth:`_labels`)."""
+        m, k = len(self.b), len(self.legs)
+        friction = self.face_rows - mu * self.kappa * self.n_face_rows
+        matrix = np.concatenate([self.A, self.slip, -self.normals, self.u_block, -self.u_block, friction], axis=1)
+        zeros = np.zeros((m, self.slip.shape[1] + k))
+        limits = [self.limit - self.v, self.limit + self.v]
+        upper = np.concatenate([self.b, zeros, *limits, np.zeros((m, friction.shape[1]))], axis=1)
+        eq = 6 + self.slip.shape[1]
+        lower = upper.copy()
+        lower[:, eq:] = -1e30
+        sense = np.zeros(upper.shape[1], dtype=np.int32)
+        sense[:eq] = 5
+        return _DaqpProblem(matrix, upper, lower, sense, eq)
+
+    def _mu_rows(self) -> _DaqpProblem:
+        """The rows of the μ* programs over (F, t), :class:`_FractionalProgram`: the balance and
+        slip equalities, the torque limits, ``F·n ≥ 0``, ``t ≥ −λ − 1`` (its bound set per λ at
+        ``upper[free − 1]``) and the friction rows ``≤ 0``, which each λ writes into
+        ``matrix[free:]``; free = e + 2n + k + 1 with e equalities."""
+        m, k, n = len(self.b), len(self.legs), self.n
+        e = 6 + self.slip.shape[1]
+        free = e + 2 * n + k + 1
+        matrix = np.zeros((m, free + self.face_rows.shape[1], n + 1))
+        matrix[:, :6, :n] = self.A
+        matrix[:, 6:e, :n] = self.slip
+        matrix[:, e : e + n, :n] = self.u_block
+        matrix[:, e + n : e + 2 * n, :n] = -self.u_block
+        matrix[:, e + 2 * n : free - 1, :n] = -self.normals
+        matrix[:, free - 1, n] = -1.0
+        upper = np.zeros(matrix.shape[:2])
+        upper[:, :6] = self.b
+        upper[:, e : e + n] = self.limit - self.v
+        upper[:, e + n : e + 2 * n] = self.limit + self.v
+        lower = np.full(upper.shape, -1e30)
+        lower[:, :e] = upper[:, :e]
+        sense = np.zeros(upper.shape[1], dtype=np.int32)
+        sense[:e] = 5
+        return _DaqpProblem(matrix, upper, lower, sense, e)
+
+
+def _steps(
+    affines: Sequence[AffineTorques], stances: NDArray[np.bool_], feet: Sequence[FootConstraints], torque_limit: float
+) -> list[_Step]:
+    """The :class:`_Step` of each time step, built in one :class:`_Batch` per stance (stance legs,
+    sliding feet, friction model and μ)."""
+    groups: dict[tuple[bytes, bytes, str, float], list[int]] = {}
+    for k, (stance, f) in enumerate(zip(stances, feet)):
+        legs = np.flatnonzero(stance)
+        groups.setdefault((legs.tobytes(), f.sliding(legs).tobytes(), f.model, f.mu), []).append(k)
+    steps: dict[int, _Step] = {}
+    for members in groups.values():
+        batch = _Batch([affines[k] for k in members], [feet[k] for k in members], stances[members[0]], torque_limit)
+        steps.update((k, _Step(batch, i)) for i, k in enumerate(members))
+    return [steps[k] for k in range(len(affines))]
+
+
 def distribute(
     affine: AffineTorques,
     stance: NDArray[np.bool_],
@@ -344,7 +447,48 @@ def distribute(
         The forces (zero on swing feet), the torques of all legs, the diagnostics and the least
         friction coefficient the step needs.
     """
-    step = _Step(affine, stance, feet, torque_limit)
+    step = _steps([affine], stance[None], [feet], torque_limit)[0]
+    return _distribute(step, affine, feet, solver, zmp_outside)
+
+
+def distribute_run(
+    affines: Sequence[AffineTorques],
+    stances: NDArray[np.bool_],
+    feet: Sequence[FootConstraints],
+    torque_limit: float,
+    *,
+    solver: str = "daqp",
+    zmp_outside: NDArray[np.bool_] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Distribution]:
+    """:func:`distribute` of every step of a run: the same answers, with the rows of all steps
+    of one stance built at once.
+
+    Args:
+        affines: each step's torque map and base balance.
+        stances: (n, 6) which feet are in support at each step.
+        feet: each step's contact data.
+        torque_limit: τ_max (N·m).
+        solver: as :func:`distribute`.
+        zmp_outside: (n,) per step, as :func:`distribute` (default all False).
+        progress: called as ``progress(done, total)`` after each step.
+
+    Returns:
+        The :class:`Distribution` of each step, in order.
+    """
+    outside = np.zeros(len(affines), dtype=bool) if zmp_outside is None else zmp_outside
+    out = []
+    for k, step in enumerate(_steps(affines, stances, feet, torque_limit)):
+        out.append(_distribute(step, affines[k], feet[k], solver, bool(outside[k])))
+        if progress is not None:
+            progress(k + 1, len(affines))
+    return out
+
+
+def _distribute(
+    step: _Step, affine: AffineTorques, feet: FootConstraints, solver: str, zmp_outside: bool
+) -> Distribution:
+    """:func:`distribute` on a built step."""
     if step.n == 0:  # no foot down: nothing balances the step
         return Distribution(
             forces=np.zeros((6, 3)),
@@ -419,7 +563,7 @@ def required_mu(
         μ* (≥ 0, at most :data:`MU_CAP`) with forces that reach it; ``nan`` where no μ makes the
         step feasible (it tips, or a torque limit binds whatever the friction).
     """
-    step = _Step(affine, stance, feet if model is None else _with_model(feet, model), torque_limit)
+    step = _steps([affine], stance[None], [feet if model is None else _with_model(feet, model)], torque_limit)[0]
     return _required(step, start, solver)
 
 
@@ -429,15 +573,18 @@ def _required(step: _Step, start: FloatArray | None, solver: str) -> FrictionNee
         return FrictionNeed(0.0, np.zeros((6, 3)) if start is None else start)
     program = _FractionalProgram(step, solver)
     previous = None if start is None else start[step.legs].reshape(-1)
-    lam = MU_CAP if previous is None else step.largest_ratio(previous)
+    if previous is None:
+        lam, scale = MU_CAP, np.full(len(step.static), step.kappa)
+    else:
+        lam, scale = step.largest_ratio(previous)
     for _ in range(MU_ITERATIONS):
-        solved = program.solve(lam, _ratio_scale(step, previous))
+        solved = program.solve(lam, scale)
         if solved is None:
             return FrictionNeed(float("nan"), None)
         x, t = solved
         if t >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
             break
-        lam, previous = step.largest_ratio(x), x
+        (lam, scale), previous = step.largest_ratio(x), x
     forces = np.zeros((6, 3))
     forces[step.legs] = (x if previous is None else previous).reshape(-1, 3)
     return FrictionNeed(float(lam), forces)
@@ -445,13 +592,6 @@ def _required(step: _Step, start: FloatArray | None, solver: str) -> FrictionNee
 
 def _with_model(feet: FootConstraints, model: Model) -> FootConstraints:
     return FootConstraints(basis=feet.basis, mu=feet.mu, model=model, slip_rows=feet.slip_rows)
-
-
-def _ratio_scale(step: _Step, previous: FloatArray | None) -> FloatArray:
-    """κ·F_n' of each static foot (N), floored so an unloaded foot keeps a usable row."""
-    if previous is None:
-        return np.full(len(step.static), step.kappa)
-    return step.kappa * np.maximum(step._n_rows @ previous, step.load_floor)
 
 
 class _FractionalProgram:
@@ -467,9 +607,9 @@ class _FractionalProgram:
         self.P = np.zeros((n + 1, n + 1)) if exact else LP_RIDGE * np.eye(n + 1)
         self.q = np.zeros(n + 1)
         self.q[n] = 1.0
-        self.rows: _DaqpRows | None = None
-        if step.sides is not None and solver == "daqp":
-            self.rows = _DaqpRows(step, len(step.static) * step.sides)
+        self.rows = step.mu_rows if solver == "daqp" else None
+        if self.rows is not None:
+            self.free = len(self.rows.upper) - len(step.static) * (step.sides or 0)
             return
         g_tau, h_tau = step.torque_rows()
         fixed = np.vstack([g_tau, -step.normals, np.zeros((1, n))])
@@ -484,11 +624,12 @@ class _FractionalProgram:
         """(F, t) at λ with the row scales (N), or None if no forces meet the other rows."""
         step, n = self.step, self.step.n
         if self.rows is not None:
-            friction = self.rows.matrix[self.rows.free :]
+            program, free = self.rows, self.free
+            friction = program.matrix[free:]
             step.friction_rows(lam, out=friction[:, :n])
             friction[:, n].reshape(len(step.static), -1)[:] = -scale[:, None]
-            self.rows.upper[self.rows.free - 1] = lam + 1.0
-            solved = self.rows.solve(self.P, self.q)
+            program.upper[free - 1] = lam + 1.0
+            solved = _daqp(self.P, self.q, *program, eps_prox=LP_PROX)
         elif step.sides is None:
             self.h[-1] = lam + 1.0
             cones = np.concatenate([step.cone_rows(lam), np.zeros((len(step.static), 3, 1))], axis=2)
@@ -509,53 +650,13 @@ class _FractionalProgram:
         return None if solved is None else (solved.x[:n], float(solved.x[n]))
 
 
-class _DaqpRows:
-    """daqp's rows of a :class:`_FractionalProgram` over (F, t), assembled once: the balance and
-    slip equalities (sense 5), the torque limits, ``F·n ≥ 0``, ``t ≥ −λ − 1`` (its bound set per
-    λ at ``upper[free − 1]``) and ``extra`` friction rows ``≤ 0`` that the caller writes into
-    ``matrix[free:]``."""
-
-    def __init__(self, step: _Step, extra: int) -> None:
-        n, k, e = step.n, len(step.legs), len(step.b) + len(step.slip)
-        self.equalities = e
-        self.free = e + 2 * n + k + 1
-        self.matrix = np.zeros((self.free + extra, n + 1))
-        self.matrix[: len(step.b), :n] = step.A
-        self.matrix[len(step.b) : e, :n] = step.slip
-        self.matrix[e : e + n, :n] = step.u_block
-        self.matrix[e + n : e + 2 * n, :n] = -step.u_block
-        self.matrix[e + 2 * n : self.free - 1, :n] = -step.normals
-        self.matrix[self.free - 1, n] = -1.0
-        self.upper = np.zeros(self.free + extra)
-        self.upper[: len(step.b)] = step.b
-        self.upper[e : e + n] = step.limit - step.v
-        self.upper[e + n : e + 2 * n] = step.limit + step.v
-        self.lower = np.full(self.free + extra, -1e30)
-        self.lower[:e] = self.upper[:e]
-        self.sense = np.zeros(self.free + extra, dtype=np.int32)
-        self.sense[:e] = 5
-
-    def solve(self, P: FloatArray, q: FloatArray) -> _Solved | None:
-        """:func:`_qp` with daqp on these rows, by proximal-point iterations (:data:`LP_PROX`)."""
-        return _daqp(P, q, self.matrix, self.upper, self.lower, self.sense, self.equalities, eps_prox=LP_PROX)
-
-
 def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_balance: bool) -> _Solved | None:
     """One stage of :func:`distribute`: the stated problem, or with friction, slip and torque
     rows soft (``soft_limits``), and the balance rows soft too (``soft_balance``)."""
     n = step.n
     P, q = step.objective()
-    if not soft_limits and step.sides is not None and solver == "daqp":  # the stated problem: one matrix
-        matrix = np.vstack([step.A, step.slip, -step.normals, step.u_block, -step.u_block, step.friction_rows(mu)])
-        zeros = np.zeros(len(step.slip) + len(step.legs))
-        upper = np.concatenate(
-            [step.b, zeros, step.limit - step.v, step.limit + step.v, np.zeros(len(step.static) * step.sides)]
-        )
-        eq = len(step.b) + len(step.slip)
-        lower = np.concatenate([upper[:eq], np.full(len(upper) - eq, -1e30)])
-        sense = np.zeros(len(upper), dtype=np.int32)
-        sense[:eq] = 5
-        return _daqp(P, q, matrix, upper, lower, sense, eq)
+    if not soft_limits and step.stated is not None and solver == "daqp":  # the stated problem: one matrix
+        return _daqp(P, q, *step.stated)
     g_tau, h_tau = step.torque_rows()
     hard_g, hard_h = [-step.normals], [np.zeros(len(step.legs))]
     soft_g: list[FloatArray] = []
@@ -608,9 +709,9 @@ class _Solved(NamedTuple):
     cone_z: FloatArray
 
     def binding(self, step: _Step) -> tuple[str, ...]:
-        """Names (:meth:`_Step.hard_label`, :meth:`_Step.cone_label`) of the rows of the stated
+        """Names (:attr:`_Step.labels`, :meth:`_Step.cone_label`) of the rows of the stated
         problem whose dual is nonzero (|z| > :data:`DUAL_TOLERANCE`), unique, in row order."""
-        rows = [step.hard_label(int(r)) for r in np.flatnonzero(np.abs(self.z) > DUAL_TOLERANCE)]
+        rows = [step.labels[r] for r in np.flatnonzero(np.abs(self.z) > DUAL_TOLERANCE).tolist()]
         if step.sides is None:
             rows += [step.cone_label(int(c)) for c in np.flatnonzero(np.abs(self.cone_z) > DUAL_TOLERANCE)]
         return tuple(dict.fromkeys(rows))
@@ -710,11 +811,11 @@ def _ridge(n: int) -> FloatArray:
 
 
 def _block_diag(blocks: FloatArray) -> FloatArray:
-    """Block-diagonal matrix of ``blocks`` (k, r, c) → (k·r, k·c)."""
-    k, r, c = blocks.shape
-    out = np.zeros(k * r * k * c)
-    out[_diagonal_blocks(k, r, c)] = blocks.reshape(-1)
-    return out.reshape(k * r, k * c)
+    """Block-diagonal matrices of ``blocks`` (..., k, r, c) → (..., k·r, k·c)."""
+    *lead, k, r, c = blocks.shape
+    out = np.zeros((*lead, k * r * k * c))
+    out[..., _diagonal_blocks(k, r, c)] = blocks.reshape(*lead, -1)
+    return out.reshape(*lead, k * r, k * c)
 
 
 @lru_cache(maxsize=64)
@@ -725,8 +826,10 @@ def _diagonal_blocks(k: int, r: int, c: int) -> NDArray[np.intp]:
 
 
 def _block_rows(blocks: FloatArray, feet: NDArray[np.intp], k: int) -> FloatArray:
-    """Rows (len(feet)·r, 3k) that apply ``blocks[j]`` (r, 3) to the force of foot ``feet[j]``."""
-    s, r, _ = blocks.shape
-    out = np.zeros((s, r, k, 3))
-    out[np.arange(s), :, feet, :] = blocks
-    return out.reshape(s * r, 3 * k)
+    """Rows (..., len(feet)·r, 3k) that apply ``blocks[..., j, :, :]`` (r, 3) to the force of
+    foot ``feet[j]``."""
+    *lead, s, r, _ = blocks.shape
+    out = np.zeros((*lead, s, r, k, 3))
+    for j, foot in enumerate(feet.tolist()):
+        out[..., j, :, foot, :] = blocks[..., j, :, :]
+    return out.reshape(*lead, s * r, 3 * k)

@@ -76,7 +76,6 @@ class InverseDynamics:
         self.data = self.model.createData()
         self.joint_rows = robot_model.v_index  # (6, 3)
         self._legs = np.arange(6)[:, None]
-        self._jacobians = np.zeros((len(robot_model.foot_frames), 6, self.model.nv))  # reused by every step
 
     def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
         """The affine torque map τ = V + U·F and the base balance of one time step.
@@ -94,21 +93,46 @@ class InverseDynamics:
             The step's :class:`AffineTorques` (V, U, base rows, COM in G0, centroidal momentum
             and its rate about the COM, world axes).
         """
+        return self.steps(q[None], v[None], a[None], gammas[None])[0]
+
+    def steps(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> list[AffineTorques]:
+        """:meth:`step` of every time step of a run: pinocchio per step, the foot maps K of all
+        steps at once.
+
+        Args:
+            q: configurations (n, nq), as :meth:`step`'s.
+            v: velocities (n, nv).
+            a: accelerations (n, nv).
+            gammas: contact-moment maps (n, 6, 3, 3) (N·m per N).
+
+        Returns:
+            The :class:`AffineTorques` of each step, in order.
+        """
         model, data = self.model, self.data
-        rnea = pin.rnea(model, data, q, v, a).copy()
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        jacobians = self._jacobians
-        for i, frame in enumerate(self.rm.foot_frames):
-            jacobians[i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-        k = force_to_generalized(jacobians, gammas)  # (6, nv, 3)
-        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
-        return AffineTorques(
-            V=rnea[self.joint_rows],
-            U=-k[self._legs, self.joint_rows],
-            A_base=k[:, :6],
-            b_base=rnea[:6],
-            com=data.com[0].copy(),
-            centroidal=data.hg.vector.copy(),
-            centroidal_rate=data.dhg.vector.copy(),
-        )
+        n, frames = len(q), self.rm.foot_frames
+        rnea = np.empty((n, model.nv))
+        jacobians = np.empty((n, len(frames), 6, model.nv))
+        com, centroidal, rate = np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6))
+        for k in range(n):
+            rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
+            pin.computeJointJacobians(model, data, q[k])
+            pin.updateFramePlacements(model, data)
+            for i, frame in enumerate(frames):
+                jacobians[k, i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            pin.computeCentroidalMomentumTimeVariation(model, data, q[k], v[k], a[k])
+            com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
+        maps = force_to_generalized(jacobians, gammas)  # (n, 6, nv, 3)
+        V, U = rnea[:, self.joint_rows], -maps[:, self._legs, self.joint_rows]
+        A_base, b_base = maps[:, :, :6], rnea[:, :6]
+        return [
+            AffineTorques(
+                V=V[k],
+                U=U[k],
+                A_base=A_base[k],
+                b_base=b_base[k],
+                com=com[k],
+                centroidal=centroidal[k],
+                centroidal_rate=rate[k],
+            )
+            for k in range(n)
+        ]

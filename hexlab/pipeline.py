@@ -27,7 +27,7 @@ from hexlab.contact import (
     terrain_basis,
     touchdown_impact,
 )
-from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute, required_mu
+from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute_run, required_mu
 from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.energy import electrical_power, summarise_power, total_power
 from hexlab.frames import matrix_to_quaternion
@@ -177,7 +177,7 @@ def dynamics_series(
     solver = scenario.dynamics.solver
     limit = robot.torque_limit
 
-    steps = [dyn.step(q[k], v[k], a[k], gammas[k]) for k in range(n)]
+    steps = dyn.steps(q, v, a, gammas)
     com = np.array([s.com for s in steps])
     centroidal = np.array([s.centroidal for s in steps])  # momenta about the COM (pinocchio)
     linear = centroidal[:, :3]
@@ -198,25 +198,26 @@ def dynamics_series(
     tipping = np.zeros(n, dtype=bool)
     residual = np.zeros((n, 6))
     mu_required = np.zeros(n)
-    feet_of: list[FootConstraints] = []
     holding: list[FloatArray | None] = []
     binding: list[str] = []
     violations: list[list[Violation]] = []
     zmp_outside = margins["zmp_margin_m"] < 0.0
-    for k, step in enumerate(steps):
-        feet = FootConstraints(
+    feet_of = [
+        FootConstraints(
             basis=basis[k], mu=terrain.mu, model=model, slip_rows=None if slip_rows is None else slip_rows[k]
         )
-        dist = distribute(step, motion.contact[k], feet, limit, solver=solver, zmp_outside=bool(zmp_outside[k]))
+        for k in range(n)
+    ]
+    dists = distribute_run(
+        steps, motion.contact, feet_of, limit, solver=solver, zmp_outside=zmp_outside, progress=progress
+    )
+    for k, dist in enumerate(dists):
         forces[k], torques[k] = dist.forces, dist.torques
         feasible[k], tipping[k], residual[k] = dist.feasible, dist.tipping, dist.residual
         violations.append(dist.violations)
         mu_required[k] = dist.friction.mu
         holding.append(dist.friction.forces)
         binding.append(", ".join(dist.binding))
-        feet_of.append(feet)
-        if progress is not None:
-            progress(k + 1, n)
     problems = _Problems(motion.t, limit)
     swing_over = (np.abs(torques) > limit + TOLERANCE) & ~motion.contact[:, :, None]  # a swing leg's torque
     feasible &= ~swing_over.any(axis=(1, 2))

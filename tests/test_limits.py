@@ -111,14 +111,16 @@ def test_required_mu_of_a_run_is_the_threshold_found_by_highs(
     import hexlab.pipeline
 
     calls: list[tuple] = []
-    real = hexlab.pipeline.distribute
+    real = hexlab.pipeline.distribute_run
 
-    def recording(affine, stance, feet, limit, **options):  # type: ignore[no-untyped-def]
-        dist = real(affine, stance, feet, limit, **options)
-        calls.append((affine, stance, feet, limit, dist.friction.mu, dist.forces if dist.feasible else None))
-        return dist
+    def recording(affines, stances, feet, limit, **options):  # type: ignore[no-untyped-def]
+        dists = real(affines, stances, feet, limit, **options)
+        for step in zip(affines, stances, feet, dists):
+            affine, stance, foot, dist = step
+            calls.append((affine, stance, foot, limit, dist.friction.mu, dist.forces if dist.feasible else None))
+        return dists
 
-    monkeypatch.setattr(hexlab.pipeline, "distribute", recording)
+    monkeypatch.setattr(hexlab.pipeline, "distribute_run", recording)
     simulate(presets.load(preset).with_overrides({"dynamics.friction_model": model}))
     checked = 0
     for affine, stance, feet, limit, need, start in calls[::10]:

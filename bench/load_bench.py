@@ -13,7 +13,8 @@ submits ``--jobs`` sweeps of ``--items`` items each at the same moment, and samp
   errors and uncaught exceptions;
 * every item checked against a direct :func:`hexlab.simulate` of the same scenario (series and
   summary);
-* ``/health`` latency p50/p95/p99/max;
+* ``/health`` latency p50/p95/p99/max (sampled from a process of its own), and the p99 while the
+  tabs open, while the jobs run and after;
 * the server's resident memory, its worker processes included: before, peak and after;
 * frames per second each tab drew (``requestAnimationFrame``) and websocket windows it received;
 * the machine's load average before and during the run (the figures depend on it).
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import multiprocessing
 import os
 import signal
 import statistics
@@ -119,44 +121,64 @@ def _post(url: str, body: dict[str, Any], timeout: float = 30.0) -> tuple[int, d
 
 @dataclass
 class Sampler:
-    """``/health`` every :data:`HEALTH_PERIOD_S` (latency, failures), the server's memory and the
-    load average every second, in a thread."""
+    """``/health`` every :data:`HEALTH_PERIOD_S` from a process of its own (so that the latency
+    measured is the server's, not this process's GIL, which Playwright's event handling of ten
+    tabs holds), and the server's memory and the load average every second, in a thread."""
 
     api: str
     pid: int
-    latencies: list[float] = field(default_factory=list)
+    samples: list[tuple[float, float]] = field(default_factory=list)  # (time.monotonic(), latency s)
     failures: list[str] = field(default_factory=list)
     rss: list[int] = field(default_factory=list)
     load: list[float] = field(default_factory=list)
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
+    _probe: Any = None
+
+    @property
+    def latencies(self) -> list[float]:
+        return [latency for _, latency in self.samples]
 
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="health-sampler", daemon=True)
+        context = multiprocessing.get_context("spawn")
+        self._probe_stop, (self._results, sender) = context.Event(), context.Pipe(duplex=False)
+        self._probe = context.Process(target=probe_health, args=(self.api, self._probe_stop, sender), daemon=True)
+        self._probe.start()
+        self._thread = threading.Thread(target=self._run, name="memory-sampler", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         self._stop.set()
+        self._probe_stop.set()
+        self.samples, self.failures = self._results.recv()
+        self._probe.join(10)
         if self._thread is not None:
             self._thread.join(10)
 
     def _run(self) -> None:
-        next_at, next_slow = time.perf_counter(), 0.0
-        while not self._stop.is_set():
-            t0 = time.perf_counter()
-            try:
-                status, _ = _get(f"{self.api}/health", timeout=5.0)
-                if status != 200:
-                    self.failures.append(f"HTTP {status}")
-            except OSError as err:
-                self.failures.append(f"{type(err).__name__}: {err}")
-            self.latencies.append(time.perf_counter() - t0)
-            if t0 >= next_slow:
-                next_slow = t0 + 1.0
-                self.rss.append(tree_rss_bytes(self.pid))
-                self.load.append(os.getloadavg()[0])
-            next_at += HEALTH_PERIOD_S
-            self._stop.wait(max(0.0, next_at - time.perf_counter()))
+        while not self._stop.wait(1.0):
+            self.rss.append(tree_rss_bytes(self.pid))
+            self.load.append(os.getloadavg()[0])
+
+
+def probe_health(api: str, stop: Any, results: Any) -> None:
+    """In its own process: ``GET /health`` every :data:`HEALTH_PERIOD_S` until ``stop`` is set,
+    then ``(samples, failures)`` to the pipe ``results``."""
+    samples: list[tuple[float, float]] = []
+    failures: list[str] = []
+    next_at = time.monotonic()
+    while not stop.is_set():
+        t0 = time.monotonic()
+        try:
+            status, _ = _get(f"{api}/health", timeout=5.0)
+            if status != 200:
+                failures.append(f"HTTP {status}")
+        except OSError as err:
+            failures.append(f"{type(err).__name__}: {err}")
+        samples.append((t0, time.monotonic() - t0))
+        next_at += HEALTH_PERIOD_S
+        stop.wait(max(0.0, next_at - time.monotonic()))
+    results.send((samples, failures))
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -327,7 +349,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         page.get_by_text("min NESM").first.wait_for(timeout=left_ms)
                     except PlaywrightTimeout:
                         errors.append(f"tab {i} showed no complete run within 300 s")
-                report["tabs_ready_s"] = time.monotonic() - t_start
+                t_ready = time.monotonic()
+                report["tabs_ready_s"] = t_ready - t_start
 
                 def submit(body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
                     return _post(f"{api}/jobs", body)
@@ -344,7 +367,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                     if all(s not in ("queued", "running") for s in states):
                         break
                     pages[0].wait_for_timeout(500)
-                report["jobs_wall_s"] = time.monotonic() - t_jobs
+                t_jobs_end = time.monotonic()
+                report["jobs_wall_s"] = t_jobs_end - t_jobs
                 while time.monotonic() - t_start < args.seconds:
                     pages[0].wait_for_timeout(500)
                 elapsed = time.monotonic() - t_jobs
@@ -367,6 +391,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 **{f"p{int(q * 100)}_ms": round(_pct(lat, q) * 1e3, 1) for q in (0.5, 0.95, 0.99)},
                 "max_ms": round(max(lat) * 1e3, 1) if lat else None,
             }
+            phases = {"tabs opening": (t_start, t_ready), "jobs": (t_jobs, t_jobs_end), "after": (t_jobs_end, 1e30)}
+            report["health_p99_by_phase_ms"] = {
+                name: round(_pct([lat for t, lat in sampler.samples if lo <= t < hi], 0.99) * 1e3, 1)
+                for name, (lo, hi) in phases.items()
+            }
+            worst = sorted(sampler.samples, key=lambda sample: -sample[1])[:10]
+            report["health_worst_ms_at_s_after_jobs"] = [(round(lat * 1e3), round(t - t_jobs, 1)) for t, lat in worst]
             errors += [f"/health: {f}" for f in sampler.failures[:20]]
             report["load_during"] = {
                 "mean": round(statistics.fmean(sampler.load), 2) if sampler.load else None,
@@ -406,6 +437,10 @@ def print_report(r: dict[str, Any]) -> None:
         ),
         ("frames/s per tab (min / median / max)", f"{min(fps)} / {statistics.median(fps)} / {max(fps)}"),
         ("ws windows/s per tab (median)", f"{statistics.median(r['ws_windows_per_s_per_tab'])}"),
+        (
+            "/health p99 while tabs open / jobs run / after (ms)",
+            " / ".join(str(v) for v in r["health_p99_by_phase_ms"].values()),
+        ),
         ("tabs ready after (s)", f"{r['tabs_ready_s']:.1f}"),
         ("jobs all ended after (s)", f"{r['jobs_wall_s']:.1f}"),
         ("run (s)", f"{r['run_s']:.0f}"),

@@ -15,6 +15,7 @@ import logging
 import signal
 import sqlite3
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,11 @@ from server.rest.settings import LOOPBACK_HOSTS, Settings
 log = logging.getLogger("hexlab.server")
 
 __all__ = ["create_app", "serve"]
+
+SWITCH_INTERVAL_S = 0.001
+"""The REST process's GIL switch interval (Python's default 5 ms): with ten job submissions
+validated in worker threads at once, the event loop waited for the GIL in 5 ms turns and
+``/health`` took up to 147 ms; in 1 ms turns, 66 ms (``python -m bench load``)."""
 
 
 def create_app(settings: Settings | None = None) -> Any:
@@ -100,6 +106,10 @@ def serve(
             from hexlab.errors import StoreUnavailableError
 
             raise StoreUnavailableError(str(data_dir), f"cannot open the job store ({err})") from None
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        warm = getattr(app.state.runner.engine, "warm", None)  # the local pool's forkserver
+        if warm is not None:
+            threading.Thread(target=warm, name="warm-workers", daemon=True).start()
         server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="info", lifespan="on"))
         print(f"REST API: http://{host}:{port}{PREFIX}", flush=True)
         print(f"Live lab: {lab_text}", flush=True)

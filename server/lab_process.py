@@ -17,6 +17,7 @@ The child (:func:`main`):
   (``prctl(PR_SET_PDEATHSIG)``), then checks that its parent is still the server, in case the
   server died before that call; elsewhere a thread watches ``getppid()``. The signal comes when
   the *thread* that started the child ends, so the server starts it from its main thread;
+* runs at a lower CPU priority than the server (:data:`LAB_NICE`);
 * ignores SIGINT: a Ctrl-C in the terminal reaches the whole process group, and the server stops
   the lab itself once the REST API and the job runner have stopped;
 * stops the lab cleanly (:meth:`~server.lab.app.LabHandle.stop`) on SIGTERM, and exits at once
@@ -43,6 +44,10 @@ START_TIMEOUT_S = 60.0
 """Longest the server waits for the lab to report its URL (the lab's imports take 1–4 s)."""
 STOP_TIMEOUT_S = 5.0
 """Longest a graceful stop of the lab may take before the process is killed (or exits by itself)."""
+LAB_NICE = 5
+"""How much lower than the server's the lab's CPU priority is (``os.nice`` increment): under a
+full machine the REST API answers first, the lab's playback next, the job workers
+(``Settings.worker_nice``, +10) last."""
 PR_SET_PDEATHSIG = 1
 """``<sys/prctl.h>``: the signal the calling process gets when its parent dies."""
 
@@ -177,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     if not _die_with_parent(args.parent_pid):
         return 0
+    os.nice(LAB_NICE)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s: %(name)s: %(message)s")
     try:
         from server.lab.app import start_lab

@@ -158,6 +158,15 @@ class LocalPool:
     def cancel(self, handle: Future[Any]) -> None:
         handle.cancel()
 
+    def warm(self) -> None:
+        """Start the forkserver now (it imports the engine: a second or two of CPU at the server's
+        priority) rather than when the first job comes, which is when the machine is busiest."""
+        if self.start_method == "forkserver":
+            from multiprocessing import forkserver
+
+            multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
+            forkserver.ensure_running()
+
     def _outcome(self, pool: ProcessPoolExecutor, future: Future[Any]) -> Outcome:
         if future.cancelled():
             return Outcome("cancelled")

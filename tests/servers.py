@@ -116,3 +116,14 @@ def start_server(
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGKILL)
     raise AssertionError("server did not answer /health within 60 s")
+
+
+def sigkill_server_alone(proc: subprocess.Popen[str], seconds: float = 10.0) -> list[tuple[int, str]]:
+    """``kill -9`` of the server's PID only (not its group), then wait up to ``seconds`` for the
+    processes of its session to end; those still alive."""
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + seconds
+    while session_processes(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return session_processes(proc.pid)

@@ -24,7 +24,7 @@ from server.rest.diskspace import DiskGuard, is_disk_full
 from server.rest.jobs import JobSpec, JobStore
 from server.rest.settings import Settings
 from tests.conftest import local_client
-from tests.servers import API, session_processes, start_server
+from tests.servers import API, session_processes, sigkill_server_alone, start_server
 
 QUICK = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
 
@@ -198,12 +198,7 @@ def test_sigkill_of_the_server_alone_takes_its_workers(tmp_path: Path) -> None:
             while c.get(f"{API}/health").json()["jobs"]["items_in_flight"] < 2 and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert len(session_processes(proc.pid)) >= 4  # server, forkserver, two workers (and the tracker)
-        os.kill(proc.pid, signal.SIGKILL)  # the server only, not its group
-        proc.wait(timeout=10)
-        deadline = time.monotonic() + 10
-        while session_processes(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert session_processes(proc.pid) == [], "processes outlived the server"
+        assert sigkill_server_alone(proc) == [], "processes outlived the server"
         files = sorted(p.name for p in (data / "jobs" / slow["id"]).iterdir())
     finally:
         try:

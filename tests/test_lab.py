@@ -160,15 +160,15 @@ def test_a_control_change_from_the_tab_produces_a_new_run(lab) -> None:
 @pytest.fixture()
 def slow_dynamics(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every step's force distribution 2 ms longer: a long run, however fast the code and machine."""
-    import hexlab.pipeline
+    import hexlab.distribution
 
-    distribute = hexlab.pipeline.distribute
+    distribute = hexlab.distribution._distribute
 
     def slow_distribute(*args, **kwargs):
         time.sleep(0.002)
         return distribute(*args, **kwargs)
 
-    monkeypatch.setattr(hexlab.pipeline, "distribute", slow_distribute)
+    monkeypatch.setattr(hexlab.distribution, "_distribute", slow_distribute)
 
 
 def test_a_long_recompute_shows_its_progress_and_clears_it(lab, slow_dynamics) -> None:

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -16,7 +15,7 @@ import httpx
 import pytest
 
 from server import app
-from tests.servers import API, listening_pid, parent_pid, session_processes, start_server
+from tests.servers import API, listening_pid, parent_pid, session_processes, sigkill_server_alone, start_server
 
 
 def _lab(proc: subprocess.Popen[str], origin: str) -> tuple[str, int]:
@@ -54,12 +53,7 @@ def test_sigkill_of_the_server_alone_takes_the_lab_with_it(tmp_path: Path) -> No
     proc, origin = start_server(tmp_path / "data")
     try:
         lab_url, _ = _lab(proc, origin)
-        os.kill(proc.pid, signal.SIGKILL)  # the server only, not its group
-        proc.wait(timeout=10)
-        deadline = time.monotonic() + 10
-        while session_processes(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert session_processes(proc.pid) == [], "processes outlived the server"
+        assert sigkill_server_alone(proc) == [], "processes outlived the server"
         with pytest.raises(httpx.ConnectError):
             httpx.get(lab_url, timeout=5)
     finally:

@@ -44,17 +44,9 @@ from typing import Any
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from bench.browser import ARGS, CHROMIUM  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--enable-unsafe-swiftshader",
-    "--use-angle=swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-]
 API = "/api/v1"
 BASE = {"preset": "tripod-flat", "overrides": {"gait.cycles": 2}}
 """Each job sweeps motion.speed on two tripod cycles of tripod-flat (h = 0.02 s: 1.5 s of work per item)."""

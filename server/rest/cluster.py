@@ -164,8 +164,15 @@ class LocalPool:
         if self.start_method == "forkserver":
             from multiprocessing import forkserver
 
-            multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
+            self._context()
             forkserver.ensure_running()
+
+    def _context(self) -> Any:
+        """The start method's multiprocessing context; a forkserver's preloads the engine."""
+        ctx = multiprocessing.get_context(self.start_method)
+        if self.start_method == "forkserver":
+            ctx.set_forkserver_preload(PRELOAD)
+        return ctx
 
     def _outcome(self, pool: ProcessPoolExecutor, future: Future[Any]) -> Outcome:
         if future.cancelled():
@@ -183,9 +190,7 @@ class LocalPool:
             if self._stopping:
                 raise RuntimeError("the job runner is shutting down")
             if self._pool is None:
-                ctx = multiprocessing.get_context(self.start_method)
-                if self.start_method == "forkserver":
-                    ctx.set_forkserver_preload(PRELOAD)
+                ctx = self._context()
                 if self._lifeline is None:
                     self._lifeline = ctx.Pipe(duplex=False)
                 self._pool = ProcessPoolExecutor(

@@ -235,7 +235,7 @@ class _Step:
         loads = self._load_rows @ x  # the normals, then the faces
         return loads[:s], loads[s:].reshape(s, self.sides).max(axis=1) / self.kappa
 
-    def largest_ratio(self, x: FloatArray) -> tuple[float, FloatArray]:
+    def ratio_and_scale(self, x: FloatArray) -> tuple[float, FloatArray]:
         """The largest friction ratio (μ in the step's model) of the static feet under forces x,
         and the scale of each foot's friction row in the next μ* program, κ·F_n floored (N) so
         that an unloaded foot keeps a usable row. A foot carrying less than :data:`TOLERANCE` N
@@ -328,7 +328,7 @@ class _Batch:
         static_basis = basis[:, self.static]
         n_rows = self.normals[:, self.static]
         self.n_static = static_basis[..., 2]  # (m, s, 3)
-        # least normal load (N) of a μ* row scale (largest_ratio): a thousandth of the mean load per foot
+        # least normal load (N) of a μ* row scale (ratio_and_scale): a thousandth of the mean load per foot
         self.load_floor = np.maximum(1e-3 * np.abs(self.b[:, :3]).max(axis=1) / max(k, 1), 1e-6)
         self.tangents = np.swapaxes(static_basis[..., :2], -1, -2)  # (m, s, 2, 3)
         u_t = np.swapaxes(self.u_block, -1, -2)
@@ -576,7 +576,7 @@ def _required(step: _Step, start: FloatArray | None, solver: str) -> FrictionNee
     if previous is None:
         lam, scale = MU_CAP, np.full(len(step.static), step.kappa)
     else:
-        lam, scale = step.largest_ratio(previous)
+        lam, scale = step.ratio_and_scale(previous)
     for _ in range(MU_ITERATIONS):
         solved = program.solve(lam, scale)
         if solved is None:
@@ -584,7 +584,7 @@ def _required(step: _Step, start: FloatArray | None, solver: str) -> FrictionNee
         x, t = solved
         if t >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
             break
-        (lam, scale), previous = step.largest_ratio(x), x
+        (lam, scale), previous = step.ratio_and_scale(x), x
     forces = np.zeros((6, 3))
     forces[step.legs] = (x if previous is None else previous).reshape(-1, 3)
     return FrictionNeed(float(lam), forces)

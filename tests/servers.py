@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -127,3 +128,21 @@ def sigkill_server_alone(proc: subprocess.Popen[str], seconds: float = 10.0) -> 
     while session_processes(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     return session_processes(proc.pid)
+
+
+def finished(status: dict[str, Any]) -> bool:
+    """A job's status that is neither queued nor running."""
+    return status["state"] not in ("queued", "running")
+
+
+def wait_for_job(c: Any, job_id: str, timeout: float = 60.0, until: Any = finished) -> dict[str, Any]:
+    """Poll ``GET /jobs/{job_id}`` with client ``c`` (a TestClient or an httpx.Client) every 50 ms
+    until ``until(status)``; that status, or AssertionError after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    status: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        status = c.get(f"{API}/jobs/{job_id}").json()
+        if until(status):
+            return status
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id}: condition not met in {timeout} s: {status}")

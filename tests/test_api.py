@@ -9,7 +9,6 @@ import os
 import shutil
 import signal
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +25,7 @@ from hexlab.scenario import Scenario
 from server.rest.api import create_app
 from server.rest.settings import Settings
 from tests.conftest import local_client
-from tests.servers import start_server
+from tests.servers import start_server, wait_for_job
 
 API = "/api/v1"
 ROOT = Path(__file__).resolve().parents[1]
@@ -258,7 +257,7 @@ def test_queue_bound_429_and_cancel(tmp_path: Path) -> None:
         app.state.runner.resume()
         third = c.post(f"{API}/jobs", json={"scenarios": [SMALL]})  # the queue has room again
         assert third.status_code == 202
-        status = _wait(c, third.json()["id"])
+        status = wait_for_job(c, third.json()["id"], timeout=30.0)
         assert status["state"] == "done"
         old = c.get(f"{API}/jobs/{job['id']}").json()
         assert old["state"] == "cancelled" and [i["state"] for i in old["items"]] == ["cancelled", "cancelled"]
@@ -272,16 +271,6 @@ def test_unknown_jobs_and_items_are_404(client: TestClient) -> None:
     assert client.get(f"{API}/jobs/0123456789abcdef/items/0").status_code == 404
     assert client.delete(f"{API}/jobs/0123456789abcdef").status_code == 404
     assert client.get(f"{API}/jobs").status_code == 200
-
-
-def _wait(c: TestClient | httpx.Client, job_id: str, timeout: float = 30.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        status = c.get(f"{API}/jobs/{job_id}").json()
-        if status["state"] not in ("queued", "running"):
-            return status
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} did not finish in {timeout} s: {status}")
 
 
 # ---- a real server -------------------------------------------------------------------------------

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import io
 import sqlite3
-import time
 from pathlib import Path
-from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -15,20 +13,11 @@ from fastapi.testclient import TestClient
 from hexlab import presets
 from hexlab.vp import REPORT_KEYS
 from server.rest.jobs import JobStore
+from tests.servers import wait_for_job
 
 API = "/api/v1"
 SMALL = presets.load("tripod-flat").with_overrides({"gait.cycles": 1, "time_step": 0.05}).model_dump(mode="json")
 """One cycle of tripod-flat at h = 0.05 s: 43 steps, 2.1 s of plan, a fraction of a second to simulate."""
-
-
-def _wait(c: TestClient, job_id: str, timeout: float = 60.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        status = c.get(f"{API}/jobs/{job_id}").json()
-        if status["state"] not in ("queued", "running"):
-            return status
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} did not finish in {timeout} s: {status}")
 
 
 def test_vp_returns_the_report_its_headline_and_hexlabs_summary(client: TestClient) -> None:
@@ -65,7 +54,7 @@ def test_a_job_can_run_the_vp_for_every_item(client: TestClient) -> None:
     tip = presets.load("book-3.3.1").with_overrides({"time_step": 0.1}).model_dump(mode="json")
     r = client.post(f"{API}/jobs", json={"scenarios": [SMALL, tip], "vp": True})
     assert r.status_code == 202, r.text
-    status = _wait(client, r.json()["id"])
+    status = wait_for_job(client, r.json()["id"])
     assert status["state"] == "done" and status["vp"] is True
     reports = [item["summary"]["vp"] for item in status["items"]]
     assert [tuple(rep) for rep in reports] == [REPORT_KEYS, REPORT_KEYS]

@@ -8,7 +8,6 @@ import itertools
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ from server.rest.api import create_app
 from server.rest.jobs import JobSpec, JobStore, write_atomic
 from server.rest.settings import Settings
 from tests.conftest import local_client
-from tests.servers import API, start_server
+from tests.servers import API, start_server, wait_for_job
 
 BASE = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
 SPEEDS = [0.05, 0.1, 0.15]
@@ -35,27 +34,12 @@ def api_settings() -> dict[str, Any]:
     return {"workers": 2}
 
 
-def wait(
-    c: TestClient | httpx.Client,
-    job_id: str,
-    timeout: float = 60.0,
-    until: Any = lambda s: s["state"] not in ("queued", "running"),
-) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        status = c.get(f"{API}/jobs/{job_id}").json()
-        if until(status):
-            return status
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id}: condition not met in {timeout} s: {status}")
-
-
 def test_sweep_3x3_runs_to_completion(client: TestClient) -> None:
     r = client.post(f"{API}/jobs", json={"base": BASE, "grid": {"motion.speed": SPEEDS, "gait.duty_factor": DUTY}})
     assert r.status_code == 202, r.text
     job = r.json()
     assert job["total"] == 9 and job["state"] == "queued"
-    status = wait(client, job["id"])
+    status = wait_for_job(client, job["id"])
     assert status["state"] == "done", status
     assert status["progress"] == {"done": 9, "failed": 0, "total": 9}
     assert status["swept"] == ["motion.speed", "gait.duty_factor"]
@@ -122,7 +106,7 @@ def test_failed_item_is_reported_and_the_rest_runs(client: TestClient) -> None:
     }
     r = client.post(f"{API}/jobs", json={"scenarios": [{"gait": {"cycles": 1}, "time_step": 0.05}, unreachable]})
     assert r.status_code == 202
-    status = wait(client, r.json()["id"])
+    status = wait_for_job(client, r.json()["id"])
     assert status["state"] == "done" and status["progress"] == {"done": 1, "failed": 1, "total": 2}
     assert "leg 1" in status["items"][1]["error"] and "t = " in status["items"][1]["error"]
     assert not status["kinematics_only"] and "P_av_W" in status["items"][0]["summary"]
@@ -168,7 +152,7 @@ def test_shutdown_interrupts_a_running_job(tmp_path: Path) -> None:
     app = create_app(Settings(data_dir=tmp_path, workers=1, shutdown_grace_s=0.0))
     with local_client(app) as c:
         job_id = c.post(f"{API}/jobs", json=slow).json()["id"]
-        wait(c, job_id, until=lambda s: s["state"] == "running")
+        wait_for_job(c, job_id, until=lambda s: s["state"] == "running")
     status = JobStore(tmp_path).job(job_id)
     assert status["state"] == "interrupted"
     assert status["progress"]["done"] < 4
@@ -188,7 +172,7 @@ def test_sigkill_then_restart_keeps_finished_work(tmp_path: Path) -> None:
     proc, c = start_client(data)
     try:
         quick = c.post(f"{API}/jobs", json={"base": BASE, "grid": {"motion.speed": [0.05, 0.1]}}).json()
-        assert wait(c, quick["id"])["state"] == "done"
+        assert wait_for_job(c, quick["id"])["state"] == "done"
         quick_results = c.get(f"{API}/jobs/{quick['id']}/results", params={"format": "csv"}).text
         quick_item = c.get(f"{API}/jobs/{quick['id']}/items/1", params={"format": "parquet"}).content
 
@@ -199,7 +183,7 @@ def test_sigkill_then_restart_keeps_finished_work(tmp_path: Path) -> None:
                 "grid": {"motion.speed": [0.08, 0.09, 0.1, 0.11, 0.12, 0.13]},
             },
         ).json()  # ~0.8 s each
-        seen = wait(c, slow["id"], until=lambda s: s["progress"]["done"] >= 1)
+        seen = wait_for_job(c, slow["id"], until=lambda s: s["progress"]["done"] >= 1)
         os.killpg(proc.pid, signal.SIGKILL)  # the server, its forkserver and the workers
         proc.wait(timeout=10)
     finally:
@@ -251,7 +235,7 @@ def test_a_job_plots_as_png_from_the_code_of_hexlab_plot(client: TestClient, tmp
         "kinematics_only": True,
     }
     job_id = client.post(f"{API}/jobs", json=body).json()["id"]
-    wait(client, job_id)
+    wait_for_job(client, job_id)
     r = client.get(
         f"{API}/jobs/{job_id}/plot", params={"x": "motion.speed", "y": "nesm_min_m", "hue": "gait.duty_factor"}
     )

@@ -23,7 +23,7 @@ from server.rest.api import create_app
 from server.rest.settings import Settings
 from tests.conftest import local_client
 from tests.dask_processes import dask_cluster, dask_worker, stop
-from tests.servers import API, free_port
+from tests.servers import API, free_port, wait_for_job
 
 distributed = pytest.importorskip("distributed")
 
@@ -36,22 +36,11 @@ SWEEP = {
 }
 
 
-def _wait(c: TestClient, job_id: str, timeout: float = 120.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    status: dict[str, Any] = {}
-    while time.monotonic() < deadline:
-        status = c.get(f"{API}/jobs/{job_id}").json()
-        if status["state"] not in ("queued", "running"):
-            return status
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} still {status.get('state')} after {timeout} s: {status}")
-
-
 def _run_job(c: TestClient, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any], bytes]:
     """Submit ``body``, wait for the end: (status, results table, item 0's series as CSV)."""
     r = c.post(f"{API}/jobs", json=body)
     assert r.status_code == 202, r.text
-    status = _wait(c, r.json()["id"])
+    status = wait_for_job(c, r.json()["id"], timeout=120.0)
     table = c.get(f"{API}/jobs/{status['id']}/results").json()
     series = c.get(f"{API}/jobs/{status['id']}/items/0", params={"format": "csv"})
     assert series.status_code == 200, series.text
@@ -122,7 +111,7 @@ def test_a_worker_killed_mid_job_still_finishes_every_item(scheduler: str, tmp_p
                 time.sleep(0.01)
             os.killpg(victim.pid, signal.SIGKILL)  # one item back, both workers busy
             victim.wait(timeout=30)
-            status = _wait(c, job_id)
+            status = wait_for_job(c, job_id, timeout=120.0)
             deadline = time.monotonic() + 10  # the scheduler's count, read again every 0.5 s
             while c.get(f"{API}/health").json()["engine"]["workers"] != 1:
                 assert time.monotonic() < deadline, "/health still counts the killed worker"

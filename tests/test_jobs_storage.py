@@ -16,7 +16,6 @@ from typing import Any
 
 import httpx
 import pytest
-from fastapi.testclient import TestClient
 
 from hexlab.scenario import Scenario
 from server.rest.api import create_app
@@ -24,20 +23,9 @@ from server.rest.diskspace import DiskGuard, is_disk_full
 from server.rest.jobs import JobSpec, JobStore
 from server.rest.settings import Settings
 from tests.conftest import local_client
-from tests.servers import API, session_processes, sigkill_server_alone, start_server
+from tests.servers import API, session_processes, sigkill_server_alone, start_server, wait_for_job
 
 QUICK = {"preset": "tripod-flat", "overrides": {"gait.cycles": 1, "time_step": 0.05}}
-
-
-def wait(c: TestClient | httpx.Client, job_id: str, timeout: float = 60.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    status: dict[str, Any] = {}
-    while time.monotonic() < deadline:
-        status = c.get(f"{API}/jobs/{job_id}").json()
-        if status["state"] not in ("queued", "running"):
-            return status
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} still {status.get('state')} after {timeout} s: {status}")
 
 
 def _store_bytes(data_dir: Path) -> int:
@@ -102,7 +90,7 @@ def test_purging_a_finished_job_removes_its_files(tmp_path: Path) -> None:
     app = create_app(Settings(data_dir=tmp_path, workers=1))
     with local_client(app) as c:
         job_id = c.post(f"{API}/jobs", json={"base": QUICK, "grid": {"motion.speed": [0.05, 0.1]}}).json()["id"]
-        assert wait(c, job_id)["state"] == "done"
+        assert wait_for_job(c, job_id)["state"] == "done"
         files = sorted((tmp_path / "jobs" / job_id).iterdir())
         assert [p.name for p in files] == ["item-0.parquet", "item-1.parquet"]
         size = sum(p.stat().st_size for p in files)
@@ -266,7 +254,7 @@ def test_a_full_disk_fails_the_job_answers_507_and_recovers(small_disk: Path, mi
             f"{API}/jobs", json={"base": base, "grid": {"motion.speed": [0.08 + 0.002 * i for i in range(12)]}}
         )
         assert job.status_code == 202, job.text
-        status = wait(c, job.json()["id"], timeout=120)
+        status = wait_for_job(c, job.json()["id"], timeout=120)
         assert status["state"] == "failed", status
         assert "full" in status["note"], status["note"]
         done = [i for i in status["items"] if i["state"] == "done"]
@@ -292,7 +280,7 @@ def test_a_full_disk_fails_the_job_answers_507_and_recovers(small_disk: Path, mi
         assert c.delete(f"{API}/jobs/{job.json()['id']}", params={"purge": "true"}).status_code == 200
         again = c.post(f"{API}/jobs", json={"base": QUICK})
         assert again.status_code == 202, again.text
-        assert wait(c, again.json()["id"])["state"] == "done"
+        assert wait_for_job(c, again.json()["id"])["state"] == "done"
         assert c.get(f"{API}/health").json()["jobs"]["active"] == 0
 
 

@@ -14,8 +14,7 @@ from hexlab.scenario import Scenario
 from server.rest.api import create_app
 from server.rest.settings import Settings
 from tests.conftest import local_client
-from tests.servers import API
-from tests.test_jobs import wait
+from tests.servers import API, wait_for_job
 
 BODY: dict[str, Any] = {
     "kind": "optimise",
@@ -44,9 +43,9 @@ def test_an_optimise_job_reports_progress_and_gives_the_table_and_the_best_scena
     assert accepted.status_code == 202 and accepted.json()["total"] == 6
     job = accepted.json()["id"]
     assert accepted.headers["Location"] == f"{API}/jobs/{job}"
-    seen = wait(client, job, until=lambda s: s["progress"]["done"] >= 1)
+    seen = wait_for_job(client, job, until=lambda s: s["progress"]["done"] >= 1)
     assert seen["kind"] == "optimise" and seen["progress"]["total"] == 6
-    status = wait(client, job, timeout=120)
+    status = wait_for_job(client, job, timeout=120)
     assert status["state"] == "done" and status["progress"]["done"] == 6
     assert status["swept"] == ["gait.duty_factor", "gait.stroke"] and status["constraints"] == ["nesm_min_m>=0.005"]
     table = client.get(f"{API}/jobs/{job}/results").json()
@@ -89,9 +88,9 @@ def test_bad_optimise_bodies_are_422_naming_the_field(
 def test_a_running_optimisation_can_be_cancelled_and_a_restart_marks_it_interrupted(data_dir: Path) -> None:
     with local_client(create_app(Settings(data_dir=data_dir, workers=1))) as c:
         job = c.post(f"{API}/jobs", json={**BODY, "budget": 100}).json()["id"]
-        wait(c, job, until=lambda s: s["progress"]["done"] >= 1)
+        wait_for_job(c, job, until=lambda s: s["progress"]["done"] >= 1)
         assert c.delete(f"{API}/jobs/{job}").json()["state"] == "cancelled"
-        status = wait(c, job)
+        status = wait_for_job(c, job)
         assert status["state"] == "cancelled" and 1 <= status["progress"]["done"] < 100
         assert status["note"].startswith("cancelled after")
     status_file = data_dir / "optimise" / job / "status.json"

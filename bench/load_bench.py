@@ -227,9 +227,15 @@ def stop_server(proc: subprocess.Popen[bytes]) -> None:
 
 
 def nice_chromium(folder: Path) -> Path:
-    """An executable that runs Chromium at nice 19 (Playwright starts it with its pipes intact)."""
+    """An executable that runs Chromium at nice 19 (Playwright starts it with its pipes intact).
+
+    Chromium sets its own processes' priorities: run as root it raises its GPU process and browser
+    to nice -8 and its renderers to 0 or 5, above the server it loads. Without ``CAP_SYS_NICE``
+    (dropped from its bounding and inheritable sets by ``setpriv``) it can only lower them, so
+    every Chromium process stays at 19."""
     wrapper = folder / "chromium-nice19"
-    wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {CHROMIUM} "$@"\n')
+    drop = "setpriv --inh-caps=-sys_nice --bounding-set=-sys_nice " if os.geteuid() == 0 else ""
+    wrapper.write_text(f'#!/bin/sh\nexec {drop}nice -n 19 {CHROMIUM} "$@"\n')
     wrapper.chmod(0o755)
     return wrapper
 

@@ -105,3 +105,25 @@ def test_serve_takes_the_worker_count_and_the_queue_bound(tmp_path: Path) -> Non
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0
+
+
+def test_the_thread_backend_is_loaded_before_the_first_request(tmp_path: Path) -> None:
+    """anyio imports its asyncio thread backend on the first hand-off to a thread: ~20 ms of
+    imports on the event loop, which fell on the first ``POST /jobs`` and held every ``/health``
+    behind it (48–64 ms with ten jobs submitted at once). The app's start-up now takes that cost."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import asyncio, sys\n"
+        "from pathlib import Path\n"
+        "from server.rest.api import create_app\n"
+        "from server.rest.settings import Settings\n"
+        f"app = create_app(Settings(data_dir=Path({str(tmp_path)!r})))\n"
+        "async def main():\n"
+        "    async with app.router.lifespan_context(app):\n"
+        "        print('anyio._backends._asyncio' in sys.modules)\n"
+        "asyncio.run(main())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "True", out.stderr[-2000:]

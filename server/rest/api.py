@@ -299,6 +299,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         runner.start()
+        # anyio imports its thread backend on the first hand-off to a thread: ~20 ms on the event
+        # loop, which would otherwise fall on the first request that parses a body
+        await run_in_threadpool(lambda: None)
         try:
             yield
         finally:

@@ -16,6 +16,8 @@ from hexlab.frames import quaternion_to_matrix
 from hexlab.planner import plan
 from server.lab.app import start_lab
 from server.lab.run import (
+    LEG_COLORS,
+    LINK_PARTS,
     PROGRESS_DELAY_S,
     PROGRESS_INTERVAL_S,
     LabError,
@@ -112,19 +114,46 @@ def test_a_tab_gets_meshes_once_and_pose_updates_per_frame(lab) -> None:
     try:
         time.sleep(0.8)
         initial = [m["type"] for m in probe.messages()]
-        assert initial.count("MeshMessage") >= 27  # trunk, payload, 24 leg parts, terrain
+        assert initial.count("MeshMessage") >= 3  # trunk, payload, terrain
+        batches = {m["name"] for m in probe.messages() if m["type"] == "BatchedMeshesMessage"}
+        assert batches == {f"/robot/base/{side}_{part}" for side in ("left", "right") for part in LINK_PARTS}
         mark = len(probe.windows)
         time.sleep(1.0)
         playback = probe.messages(mark)
         windows = len(probe.windows) - mark
         types = {m["type"] for m in playback}
         assert not types & NEW_NODE_TYPES, f"playback sent new nodes: {types & NEW_NODE_TYPES}"
-        assert {"SetPositionMessage", "SetOrientationMessage"} <= types
+        assert {"SetPositionMessage", "SceneNodeUpdateMessage"} <= types
         assert windows >= 15, f"only {windows} update windows in 1 s of playback"
         moved = {m.get("name") for m in playback if m["type"] == "SetPositionMessage"}
-        turned = {m.get("name") for m in playback if m["type"] == "SetOrientationMessage"}
+        turned = {m.get("name") for m in playback if "batched_wxyzs" in m.get("updates", {})}
         assert "/robot/base" in moved  # the floating base walks (its attitude is constant here)
-        assert any(str(n).startswith("/robot/base/leg") for n in turned)
+        assert {"/robot/base/left_femur", "/robot/base/right_tibia"} <= turned  # the legs' batches turn
+    finally:
+        probe.close()
+
+
+def test_the_leg_batches_put_each_footpad_in_its_legs_colour_on_its_planned_foot(lab) -> None:
+    """The eight batched meshes hold the 24 parts in some order of their own: the footpad of each
+    colour (which names its leg) must be where the plan puts that leg's foot, in the world."""
+    probe, sessions = _probe(lab, 1)
+    session = sessions[0]
+    try:
+        session.set_playing(False)
+        time.sleep(0.2)
+        view, k = session.controller.current, max(session.frame, 1)
+        assert view is not None
+        lab.lab.call(lambda: session.scene.show(k, force=True))
+        rot, base = quaternion_to_matrix(view.base_wxyz[k]), view.base_pos[k]
+        colours = [tuple(int(c) for c in rgb) for rgb in LEG_COLORS]
+        seen = []
+        for side in ("left", "right"):
+            pads = session.scene.legs.batches[f"/robot/base/{side}_footpad"]
+            for position, colour in zip(pads.batched_positions, pads.batched_colors):
+                leg = colours.index(tuple(int(c) for c in colour))
+                np.testing.assert_allclose(base + rot @ position, view.feet[k, leg], atol=2e-6)  # float32
+                seen.append(leg)
+        assert sorted(seen) == list(range(6))
     finally:
         probe.close()
 

@@ -52,7 +52,9 @@ def test_the_vp_button_runs_mujoco_in_the_background_and_plays_a_ghost(lab) -> N
         )
         messages = probe.messages(mark)
         ghost = {m["name"] for m in messages if m["type"] == "MeshMessage" and str(m.get("name")).startswith("/vp/")}
-        assert len(ghost) == 26  # trunk, payload and the 24 leg parts
+        assert ghost == {"/vp/base/trunk", "/vp/base/payload"}
+        legs = {m["name"] for m in messages if m["type"] == "BatchedMeshesMessage" and m["name"].startswith("/vp/")}
+        assert len(legs) == 8  # left and right coxa, femur, tibia and footpad, three legs each
         assert _updates(probe, mark, "Agrees") or _updates(probe, mark, "agrees:")
         assert any(
             m["type"] == "NotificationShowMessage" and "Virtual prototype: agrees" in m["props"]["title"]

@@ -1,8 +1,8 @@
 """The 3D scene of one lab tab: terrain, robot, forces, support polygon, margins, trajectories.
 
-Meshes are sent once. The floating base is one frame (``/robot/base``) posed in the world; each
-of the 24 leg parts is a frame under it posed in body coordinates, with its mesh as a child at
-identity. A playback frame assigns positions and orientations of existing nodes (and the points
+Meshes are sent once. The floating base is one frame (``/robot/base``) posed in the world; the 24
+leg parts are eight batched meshes under it (:class:`~server.lab.legs.LegParts`), posed in body
+coordinates. A playback frame assigns positions and orientations of existing nodes (and the points
 of the overlay line sets); only a new run (terrain, trajectories) or new robot geometry adds nodes.
 """
 
@@ -15,8 +15,9 @@ import trimesh
 import viser
 
 from hexlab.meshes import body_meshes, leg_meshes
-from hexlab.robot import SIDE_SIGN, Robot, book_robot
-from server.lab.run import LEG_COLORS, LINK_PARTS, RunView
+from hexlab.robot import Robot, book_robot
+from server.lab.legs import LegParts
+from server.lab.run import LEG_COLORS, RunView
 
 TERRAIN_COLOR = (178, 166, 142)
 GRID_COLOR = (120, 112, 96)
@@ -72,7 +73,7 @@ class LabScene:
         self._view: RunView | None = None
         self._frame = -1
         self.base: viser.FrameHandle | None = None
-        self.links: list[viser.FrameHandle] = []
+        self.legs: LegParts | None = None
         self.payload: viser.MeshHandle | None = None
         self.terrain: viser.MeshHandle | None = None
         self.grid_lines: viser.LineSegmentsHandle | None = None
@@ -144,16 +145,12 @@ class LabScene:
         self.payload = None
         if "payload" in body:
             self.payload = _mesh(scene, "/robot/base/payload", body["payload"], PAYLOAD_COLOR)
-        sides = {side: leg_meshes(robot, side) for side in ("left", "right")}
-        self.links = []
-        for i in range(6):
-            side = "right" if SIDE_SIGN[i] > 0 else "left"
-            for part in LINK_PARTS:
-                name = f"/robot/base/leg{i + 1}_{part}"
-                frame = scene.add_frame(name, show_axes=False)
-                color = {"coxa": COXA_COLOR, "footpad": _rgb(LEG_COLORS[i])}.get(part, LINK_COLOR)
-                _mesh(scene, f"{name}/mesh", sides[side][part], color)
-                self.links.append(frame)
+        self.legs = LegParts(
+            scene,
+            "/robot/base",
+            {side: leg_meshes(robot, side) for side in ("left", "right")},
+            lambda leg, part: {"coxa": COXA_COLOR, "footpad": _rgb(LEG_COLORS[leg])}.get(part, LINK_COLOR),
+        )
         self._frame = -1
 
     def set_robot(self, robot: Robot, payload: bool) -> None:
@@ -299,10 +296,8 @@ class LabScene:
         assert self.base is not None
         self.base.position = view.base_pos[k]
         self.base.wxyz = view.base_wxyz[k]
-        pos, wxyz = view.link_pos[k], view.link_wxyz[k]
-        for j, frame in enumerate(self.links):
-            frame.position = pos[j]
-            frame.wxyz = wxyz[j]
+        assert self.legs is not None
+        self.legs.pose(view.link_pos[k], view.link_wxyz[k])
 
         feet, contact = view.feet[k], view.contact[k]
         forces = view.forces[k] if view.forces is not None else None

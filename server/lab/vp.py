@@ -31,8 +31,9 @@ from hexlab.frames import matrix_to_quaternion
 from hexlab.kinematics import leg_chain
 from hexlab.meshes import body_meshes, leg_meshes
 from hexlab.results import joint_columns
-from hexlab.robot import SIDE_SIGN, book_robot
-from server.lab.run import LEG_CSS, LINK_PARTS, LatestWorker, NoteColor, PlotSpec, RunView, explain
+from hexlab.robot import book_robot
+from server.lab.legs import LegParts
+from server.lab.run import LEG_CSS, LatestWorker, NoteColor, PlotSpec, RunView, explain
 
 log = logging.getLogger("hexlab.lab")
 
@@ -150,7 +151,7 @@ class VpPanel:
         self._step = -1
         self._robot_key: str | None = None
         self._base: viser.FrameHandle | None = None
-        self._links: list[viser.FrameHandle] = []
+        self._legs: LegParts | None = None
         self._payload: viser.MeshHandle | None = None
         self._done = threading.Event()
         self._worker = LatestWorker(self._work, 0.0, name)
@@ -300,9 +301,8 @@ class VpPanel:
         offset = ghost.view.plan.terrain.orientation[:, 0] * GHOST_BESIDE_M if self.beside else np.zeros(3)
         self._base.position = ghost.base_pos[k] + offset
         self._base.wxyz = ghost.base_wxyz[k]
-        for j, frame in enumerate(self._links):
-            frame.position = ghost.link_pos[k, j]
-            frame.wxyz = ghost.link_wxyz[k, j]
+        if self._legs is not None:
+            self._legs.pose(ghost.link_pos[k], ghost.link_wxyz[k])
         self._show_ghost(True)
 
     def _look_between(self, view: RunView) -> None:
@@ -339,14 +339,9 @@ class VpPanel:
                 handle = _ghost_mesh(scene, f"/vp/base/{name}", mesh)
                 if name == "payload":
                     self._payload = handle
-            sides = meshes.legs
-            self._links = []
-            for i in range(6):
-                side = "right" if SIDE_SIGN[i] > 0 else "left"
-                for part in LINK_PARTS:
-                    frame = scene.add_frame(f"/vp/base/leg{i + 1}_{part}", show_axes=False)
-                    _ghost_mesh(scene, f"/vp/base/leg{i + 1}_{part}/mesh", sides[side][part])
-                    self._links.append(frame)
+            self._legs = LegParts(
+                scene, "/vp/base", meshes.legs, lambda leg, part: GHOST_COLOR, opacity=GHOST_OPACITY, shadows=False
+            )
         if self._payload is not None:
             self._payload.visible = view.scenario.robot.payload
 

@@ -9,7 +9,10 @@ window that would start before the run or end after it is dropped (the leg stays
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_left
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,10 +44,15 @@ class CycleClock:
 
     ends: FloatArray
 
-    @property
+    @cached_property
     def starts(self) -> FloatArray:
         """Start time of each cycle (s)."""
         return np.concatenate([[0.0], self.ends[:-1]])
+
+    @cached_property
+    def _bounds(self) -> tuple[list[float], list[float]]:
+        """Starts and ends as Python floats, for the scalar paths of :meth:`phase` and :meth:`time`."""
+        return self.starts.tolist(), self.ends.tolist()
 
     @property
     def cycles(self) -> int:
@@ -60,6 +68,10 @@ class CycleClock:
         Returns:
             Φ in [0, n], the shape of ``t``.
         """
+        if isinstance(t, float):  # the planner's many single times: same arithmetic, no array
+            starts, ends = self._bounds
+            k = min(bisect_left(ends, t), len(ends) - 1)
+            return np.float64(k + (t - starts[k]) / (ends[k] - starts[k]))
         t = np.asarray(t, dtype=float)
         k = np.clip(np.searchsorted(self.ends, t, side="left"), 0, self.cycles - 1)
         start = self.starts[k]
@@ -74,6 +86,10 @@ class CycleClock:
         Returns:
             The times (s), the shape of ``phase``.
         """
+        if isinstance(phase, float):
+            starts, ends = self._bounds
+            k = min(max(math.floor(phase), 0), len(ends) - 1)
+            return np.float64(starts[k] + (phase - k) * (ends[k] - starts[k]))
         phase = np.asarray(phase, dtype=float)
         k = np.clip(np.floor(phase).astype(int), 0, self.cycles - 1)
         return self.starts[k] + (phase - k) * (self.ends[k] - self.starts[k])
@@ -138,14 +154,22 @@ class Gait:
         Returns:
             ``(t_lift-off, t_touchdown)`` pairs (s), clipped to the run.
         """
-        n = self.clock.cycles
-        windows = []
-        for k in range(-1, n + 1):
-            start = self.phases[leg] + k
-            end = start + self.swing_fraction
-            if start >= -1e-12 and end <= n + 1e-12:
-                windows.append((float(self.clock.time(max(start, 0.0))), float(self.clock.time(min(end, n)))))
-        return windows
+        return list(self._windows[leg])
+
+    @cached_property
+    def _windows(self) -> tuple[tuple[tuple[float, float], ...], ...]:
+        """The swing intervals of legs 1..6 (the gait is immutable: made once)."""
+        n, time = self.clock.cycles, self.clock.time
+        out = []
+        for phase in self.phases.tolist():
+            windows = []
+            for k in range(-1, n + 1):
+                start = phase + k
+                end = start + self.swing_fraction
+                if start >= -1e-12 and end <= n + 1e-12:
+                    windows.append((float(time(max(start, 0.0))), float(time(min(end, float(n))))))
+            out.append(tuple(windows))
+        return tuple(out)
 
     def in_support(self, t: ArrayLike) -> NDArray[np.bool_]:
         """Contact flags: True where the leg is on the ground.

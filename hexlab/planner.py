@@ -491,7 +491,15 @@ def plan(scenario: Scenario) -> MotionPlan:
             f"body moves S = {scenario.gait.stroke / scenario.gait.duty_factor:.4f} m per cycle, so "
             f"the feet fall behind the body by {drift * 1000:.1f} mm per cycle"
         )
-    paths = [_plan_foot(scenario, terrain, gait, trunk, neutral[i], i, t, warnings) for i in range(6)]
+    legs = [_footholds(scenario, terrain, gait, trunk, neutral[i], i, t) for i in range(6)]
+    swings = [swing for _, leg_swings in legs for swing in leg_swings]
+    method1 = scenario.terrain.landing_heights is not None
+    swung = _swing_paths(t, terrain if not method1 else None, swings, scenario.gait.swing_rise_fraction)
+    paths, first = [], 0
+    for i, (supports, leg_swings) in enumerate(legs):
+        leg_swung = swung[first : first + len(leg_swings)]
+        paths.append(_foot_path(scenario, t, supports, leg_swings, leg_swung, i, warnings))
+        first += len(leg_swings)
     feet = np.stack([p.p for p in paths], axis=1)
     feet_v = np.stack([p.v for p in paths], axis=1)
     feet_a = np.stack([p.a for p in paths], axis=1)
@@ -543,7 +551,13 @@ def plan(scenario: Scenario) -> MotionPlan:
     )
 
 
-def _plan_foot(
+_Support = tuple[FloatArray, float, float]
+"""A support phase of one leg: its foothold (G) and its start and end times (s)."""
+_Swing = tuple[FloatArray, FloatArray, float, float, float]
+"""A swing of one leg: lift point and landing (G), lift-off and touchdown times (s), apex height (m)."""
+
+
+def _footholds(
     scenario: Scenario,
     terrain: Terrain,
     gait: Gait,
@@ -551,18 +565,18 @@ def _plan_foot(
     neutral: FloatArray,
     leg: int,
     t: FloatArray,
-    warnings: list[str],
-) -> _FootPath:
-    """Footholds, support slip and swing paths of one leg on the grid ``t`` (G)."""
+) -> tuple[list[_Support], list[_Swing]]:
+    """The support phases and swings of one leg, in time order (footholds with support slip)."""
     g, sl = scenario.gait, scenario.slip
     method1 = scenario.terrain.landing_heights is not None
     clock = gait.clock
     swings = gait.swing_windows(leg)
-    out = _FootPath(*(np.zeros((len(t), 3)) for _ in range(4)))
+    nx, ny = float(neutral[0]), float(neutral[1])
 
     def foothold(time: float, z_prev: float | None, swing_index: int) -> FloatArray:
         xy, yaw = trunk.ground_pose(time)
-        point = xy + rot_z(yaw)[:2, :2] @ neutral[:2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        point = xy + np.array([c * nx - s * ny, s * nx + c * ny])  # rot_z(yaw) @ neutral, in the plane
         if method1:
             table = scenario.terrain.landing_heights
             assert table is not None  # method1 means the table is given
@@ -583,7 +597,7 @@ def _plan_foot(
             mid = end - gait.duty_factor / 2.0
         else:
             mid = start + gait.duty_factor / 2.0
-        return float(clock.time(np.clip(mid, 0.0, clock.cycles)))
+        return float(clock.time(min(max(mid, 0.0), float(clock.cycles))))
 
     lift_phases = [float(clock.phase(lift)) for lift, _ in swings] + [float(clock.cycles)]
     fixed_swing = g.foothold_rule != "neutral"
@@ -602,8 +616,8 @@ def _plan_foot(
         hold = foothold(mid_support(0.0, lift_phases[0]), None, 0)
     support_start = 0.0
     boundaries = [*swings, (float(t[-1]), float(t[-1]))]
-    supports: list[tuple[FloatArray, float, float]] = []  # (foothold, start, end) of each support
-    paths: list[tuple[FloatArray, FloatArray, float, float, float]] = []  # (lift, landing, t0, t1, apex)
+    supports: list[_Support] = []
+    paths: list[_Swing] = []
     for index, (lift, land) in enumerate(boundaries):
         supports.append((hold, support_start, lift))
         if index == len(swings):
@@ -629,7 +643,22 @@ def _plan_foot(
             rise = max(highest - lift_point[2], landing[2] - lift_point[2], 0.0) + g.swing_height
         paths.append((lift_point, landing, lift, land, rise + g.clearance))
         hold, support_start = landing, land
-    swung = _swing_paths(t, terrain if not method1 else None, paths, g.swing_rise_fraction)
+    return supports, paths
+
+
+def _foot_path(
+    scenario: Scenario,
+    t: FloatArray,
+    supports: list[_Support],
+    paths: list[_Swing],
+    swung: list[tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, bool]],
+    leg: int,
+    warnings: list[str],
+) -> _FootPath:
+    """One leg's position, velocity, acceleration and slip on the grid ``t`` (G): its supports
+    with their slip, and its swings as :func:`_swing_paths` evaluated them."""
+    sl = scenario.slip
+    out = _FootPath(*(np.zeros((len(t), 3)) for _ in range(4)))
     for index, (foot, begin, end) in enumerate(supports):  # supports and swings written in time order
         _fill_support(out, t, foot, begin, end, sl.speed, sl.angle_deg * DEG, sl.ramp_fraction)
         if index == len(paths):
@@ -680,10 +709,10 @@ def _fill_support(
 def _swing_paths(
     t: FloatArray,
     terrain: Terrain | None,
-    paths: list[tuple[FloatArray, FloatArray, float, float, float]],
+    paths: list[_Swing],
     kappa: float,
 ) -> list[tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, bool]]:
-    """The swing paths (book App. A.4) of one leg, all evaluated at once: per swing (lift point,
+    """The swing paths (book App. A.4) of all legs, evaluated at once: per swing (lift point,
     landing, lift-off and touchdown times, apex height) the samples of ``t`` it covers, its
     position, velocity and acceleration there (G) and whether it had to lift before moving.
 

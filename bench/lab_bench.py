@@ -34,6 +34,9 @@ if __package__ in (None, ""):
 
 from bench.browser import ARGS, CHROMIUM  # noqa: E402
 
+TAB_TIMEOUT_S = 180.0
+"""How long a new Chromium tab may take to connect: software WebGL tabs that already play slow it."""
+
 
 def _pct(values: list[float], q: float) -> float:
     if not values:
@@ -232,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
                 page.on("websocket", on_ws)
                 page.goto(handle.url)
                 pages.append(page)
-                lab.wait_for_sessions(len(pages), timeout=60)
+                lab.wait_for_sessions(len(pages), timeout=TAB_TIMEOUT_S)
 
             open_tab()
             first = lab.session_list()[0]
@@ -244,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     while len(pages) < count:
                         open_tab()
-                    sessions = lab.wait_for_sessions(count, timeout=60)
+                    sessions = lab.wait_for_sessions(count, timeout=TAB_TIMEOUT_S)
                 except TimeoutError as err:  # the machine cannot start that many software-WebGL tabs
                     rows.append((f"{count} Chromium tabs", "–", "", f"not measured: {err}"))
                     break

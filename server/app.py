@@ -6,7 +6,7 @@ URL, or why it failed, before the banner is printed; the REST API runs without i
 The REST app then runs in uvicorn on the main thread until SIGINT or SIGTERM, after which the job
 runner is stopped (unfinished jobs are marked ``interrupted``) and then the lab's process (SIGTERM,
 killed after a few seconds). Exit status 0. The lab's process dies with this one, even on
-``kill -9`` (see :mod:`server.lab_process`).
+``kill -9``, and is started again should it exit by itself (see :mod:`server.lab_process`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from server.lab_process import LabProcess, LabStartError, start_lab_process
+from server.lab_process import LabProcess, LabStartError, LabSupervisor, start_lab_process
 from server.rest.settings import LOOPBACK_HOSTS, Settings
 
 log = logging.getLogger("hexlab.server")
@@ -94,7 +94,9 @@ def serve(
         from server.rest.cluster import check_scheduler
 
         check_scheduler(settings["scheduler"])
-    lab, lab_text = _start_lab(host, lab_port, f"http://{_client_host(host)}:{port}{PREFIX}")
+    api_url = f"http://{_client_host(host)}:{port}{PREFIX}"
+    lab, lab_text = _start_lab(host, lab_port, api_url)
+    supervisor: LabSupervisor | None = None
     try:
         try:
             app = _create(
@@ -106,6 +108,8 @@ def serve(
             from hexlab.errors import StoreUnavailableError
 
             raise StoreUnavailableError(str(data_dir), f"cannot open the job store ({err})") from None
+        if lab is not None:  # starts the lab again should it exit by itself; /health reports it
+            supervisor = app.state.lab = LabSupervisor(lab, host, api_url)
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         warm = getattr(app.state.runner.engine, "warm", None)  # the local pool's forkserver
         if warm is not None:
@@ -128,7 +132,7 @@ def serve(
     finally:
         if lab is not None:
             try:
-                lab.stop()
+                (supervisor or lab).stop()
             except Exception:
                 log.exception("stopping the live lab failed")
     sys.stdout.flush()

@@ -3,7 +3,8 @@
 In one process the lab's playback of ten tabs and the REST API shared one GIL, and ``/health``
 waited for it (docs/api.md, "Load"). :func:`start_lab_process` runs ``python -m
 server.lab_process``, which starts the lab (:func:`server.lab.app.start_lab`) and reports its URL,
-or why it failed, on a pipe; :meth:`LabProcess.stop` ends it.
+or why it failed, on a pipe; :meth:`LabProcess.stop` ends it. :class:`LabSupervisor` starts it
+again should it exit by itself.
 
 Why a subprocess and not ``multiprocessing`` with ``spawn``: a fresh interpreter that imports the
 lab only, whereas ``spawn`` imports the parent's ``__main__`` again (``hexlab.cli``, or a
@@ -37,6 +38,7 @@ import subprocess
 import sys
 import threading
 import time
+from urllib.parse import urlsplit
 
 log = logging.getLogger("hexlab.server.lab")
 
@@ -50,6 +52,11 @@ full machine the REST API answers first, the lab's playback next, the job worker
 (``Settings.worker_nice``, +10) last."""
 PR_SET_PDEATHSIG = 1
 """``<sys/prctl.h>``: the signal the calling process gets when its parent dies."""
+RESTART_DELAYS_S = (1.0, 2.0, 5.0, 10.0, 30.0)
+"""Waits before starting the lab again after it exited by itself: the n-th exit or failed start
+in a row waits the n-th (then the last, for ever)."""
+STABLE_S = 60.0
+"""A lab that ran this long before it exited starts the row of :data:`RESTART_DELAYS_S` afresh."""
 
 
 class LabStartError(RuntimeError):
@@ -79,6 +86,69 @@ class LabProcess:
             log.warning("the live lab did not stop within %.0f s: killed", timeout)
             self.proc.kill()
             self.proc.wait()
+
+
+class LabSupervisor:
+    """Keeps the lab's child process running: when it exits by itself (a crash, the OOM killer,
+    a ``kill``), it is started again on the same port after :data:`RESTART_DELAYS_S`.
+
+    A thread waits on the process; :attr:`url` is where the lab answers (``None`` while it is
+    down), :meth:`status` what ``GET /health`` reports. The restarted lab dies with the server as
+    the first does: its parent-death signal is tied to that thread, which lives until :meth:`stop`.
+    """
+
+    def __init__(self, first: LabProcess, host: str, api_url: str) -> None:
+        self._host, self._api_url = host, api_url
+        self._port = int(urlsplit(first.url).port or 0)
+        self._lab: LabProcess | None = first
+        self.url: str | None = first.url
+        self.restarts = 0
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="lab-supervisor", daemon=True)
+        self._thread.start()
+
+    def status(self) -> dict[str, str | int]:
+        """``{"state": "running" | "restarting", "restarts": n}``."""
+        return {"state": "running" if self.url is not None else "restarting", "restarts": self.restarts}
+
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> None:
+        """Stop watching, then stop the lab (as :meth:`LabProcess.stop`)."""
+        self._stopping.set()
+        with self._lock:
+            lab = self._lab
+        if lab is not None:
+            lab.stop(timeout)
+        self._thread.join(START_TIMEOUT_S + timeout)
+
+    def _watch(self) -> None:
+        streak, started = 0, time.monotonic()
+        while True:
+            lab = self._lab
+            assert lab is not None
+            status = lab.proc.wait()
+            if self._stopping.is_set():
+                return
+            self.url = None
+            streak = 1 if time.monotonic() - started >= STABLE_S else streak + 1  # exits in a row
+            log.error("the live lab's process exited with status %s: starting it again", status)
+            while True:
+                if self._stopping.wait(RESTART_DELAYS_S[min(streak, len(RESTART_DELAYS_S)) - 1]):
+                    return
+                try:
+                    lab = start_lab_process(self._host, self._port, self._api_url)
+                except (LabStartError, OSError) as err:
+                    streak += 1
+                    log.error("the live lab did not start again: %s", err)
+                    continue
+                break
+            with self._lock:
+                if self._stopping.is_set():
+                    lab.stop()
+                    return
+                self._lab, self.url, started = lab, lab.url, time.monotonic()
+                self.restarts += 1
+            log.info("the live lab is back at %s (restart %d)", lab.url, self.restarts)
 
 
 def start_lab_process(host: str, port: int, api_url: str, timeout: float = START_TIMEOUT_S) -> LabProcess:

@@ -97,3 +97,34 @@ def test_a_lab_that_fails_to_start_is_reported_for_the_banner(
     fake.chmod(0o755)
     monkeypatch.setattr(sys, "executable", str(fake))
     assert app._start_lab("127.0.0.1", 0, "http://127.0.0.1:8000/api/v1") == (None, message)
+
+
+@pytest.mark.slow
+def test_a_lab_that_dies_is_started_again_on_its_port_and_health_says_so(tmp_path: Path) -> None:
+    """``kill -9`` of the lab alone (a crash, the OOM killer): the server notices, /health says
+    ``restarting`` with no URL, and a new lab process answers on the same port within seconds;
+    the restarted lab still dies with the server."""
+    import time
+
+    proc, origin = start_server(tmp_path / "data")
+    try:
+        lab_url, lab_pid = _lab(proc, origin)
+        assert httpx.get(f"{origin}{API}/health", timeout=10).json()["lab"] == {"state": "running", "restarts": 0}
+        os.kill(lab_pid, signal.SIGKILL)
+        seen = set()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            health = httpx.get(f"{origin}{API}/health", timeout=10).json()
+            seen.add(health["lab"]["state"])
+            if health["lab"]["restarts"] == 1:
+                break
+            if health["lab"]["state"] == "restarting":
+                assert health["lab_url"] is None  # down: no URL
+            time.sleep(0.1)
+        assert health["lab"] == {"state": "running", "restarts": 1} and "restarting" in seen, health
+        assert health["lab_url"] == lab_url  # the same port
+        new_url, new_pid = _lab(proc, origin)
+        assert new_pid != lab_pid
+        assert sigkill_server_alone(proc) == [], "the restarted lab outlived the server"
+    finally:
+        _kill(proc)

@@ -106,6 +106,7 @@ class Health(BaseModel):
                     "status": "ok",
                     "versions": {"hexlab": "0.1.0", "pinocchio": "4.1.0", "numpy": "2.4.6"},
                     "lab_url": "http://127.0.0.1:8080",
+                    "lab": {"state": "running", "restarts": 0},
                     "jobs": {"active": 0, "max_queue": 8, "workers": 2, "items_in_flight": 0},
                     "engine": {"kind": "local", "workers": 2},
                     "limits": {
@@ -122,7 +123,12 @@ class Health(BaseModel):
 
     status: Literal["ok"]
     versions: dict[str, str | None]
-    lab_url: str | None
+    lab_url: str | None = Field(description="where the live lab answers; null while it is not running")
+    lab: dict[str, str | int] = Field(
+        description="the live lab's process: state running, restarting (it exited by itself and "
+        "is being started again) or not running (it failed to start, or the API runs alone), and "
+        "restarts, how many times it was started again"
+    )
     jobs: dict[str, int]
     engine: dict[str, str | int] = Field(
         description="what runs job items: kind local (workers: the pool's size) or "
@@ -383,10 +389,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # On the event loop, never waiting: no thread-pool slot, no job-store lock (its counts are in memory)
         free = disk.free_bytes()
         engine = runner.engine.describe()
+        supervisor = getattr(app.state, "lab", None)  # server.lab_process.LabSupervisor under hexlab serve
+        lab_url = settings.lab_url if supervisor is None else supervisor.url
+        lab = {"state": "running" if lab_url else "not running", "restarts": 0}
         return {
             "status": "ok",
             "versions": versions,
-            "lab_url": settings.lab_url,
+            "lab_url": lab_url,
+            "lab": lab if supervisor is None else supervisor.status(),
             "jobs": {
                 "active": store.active,
                 "max_queue": settings.max_queue,

@@ -23,12 +23,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexlab.errors import UnreachableFootError
-from hexlab.frames import rot_y, rot_z
 from hexlab.robot import SIDE_SIGN, Robot
 
 FloatArray = NDArray[np.float64]
 _EZ = np.array([0.0, 0.0, 1.0])
-_EY = np.array([0.0, 1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -61,14 +59,11 @@ def leg_chain(robot: Robot, q: ArrayLike) -> LegChain:
         The :class:`LegChain`: points S_i, P_i1..P_i3 and link frames, in L0 from P0 (m).
     """
     q = np.asarray(q, dtype=float)
-    coxa = rot_z(q[..., 0])
-    femur = coxa @ rot_y(q[..., 1])
-    tibia = coxa @ rot_y(q[..., 1] + q[..., 2])
-    frames = np.stack([coxa, femur, tibia], axis=-3)
+    frames = _link_frames(q[..., 0], q[..., 1], q[..., 1] + q[..., 2])
     steps = _apply(frames, robot.link_vectors)
     hips = np.broadcast_to(robot.hip_array, steps.shape[:-2] + (3,))
     points = np.concatenate([hips[..., None, :], hips[..., None, :] + np.cumsum(steps, axis=-2)], axis=-2)
-    return LegChain(points=points, frames=frames, axis_pitch=coxa @ _EY)
+    return LegChain(points=points, frames=frames, axis_pitch=frames[..., 0, :, 1].copy())
 
 
 def foot_positions(robot: Robot, q: ArrayLike) -> FloatArray:
@@ -236,8 +231,8 @@ def relative_foot_motion(
     wd_b = np.einsum("...ji,...j->...i", rot, np.asarray(omega_dot, dtype=float))[..., None, :]
     k = to_body(rel)
     rel_dot_b = to_body(rel_dot)
-    k_dot = rel_dot_b - np.cross(w_b, k)
-    k_ddot = to_body(rel_ddot) - np.cross(w_b, rel_dot_b) - np.cross(wd_b, k) - np.cross(w_b, k_dot)
+    k_dot = rel_dot_b - _cross(w_b, k)
+    k_ddot = to_body(rel_ddot) - _cross(w_b, rel_dot_b) - _cross(wd_b, k) - _cross(w_b, k_dot)
     return k, k_dot, k_ddot
 
 
@@ -288,14 +283,39 @@ def _apply(frames: FloatArray, vectors: FloatArray) -> FloatArray:
     return np.einsum("...lkij,lkj->...lki", frames, vectors)
 
 
+def _link_frames(theta1: FloatArray, beta2: FloatArray, beta23: FloatArray) -> FloatArray:
+    """Frames (..., 3, 3, 3) of coxa Rz(θ1), femur Rz(θ1)·Ry(β2) and tibia Rz(θ1)·Ry(β2 + β3),
+    written element by element: the products of the elementary rotations, without one small
+    matrix product per leg and step."""
+    c1, s1 = np.cos(theta1), np.sin(theta1)
+    frames = np.zeros(theta1.shape + (3, 3, 3))
+    coxa = frames[..., 0, :, :]
+    coxa[..., 0, 0], coxa[..., 0, 1], coxa[..., 1, 0], coxa[..., 1, 1], coxa[..., 2, 2] = c1, -s1, s1, c1, 1.0
+    for j, angle in ((1, beta2), (2, beta23)):
+        cb, sb = np.cos(angle), np.sin(angle)
+        link = frames[..., j, :, :]  # Rz(θ1)·Ry(b) = [[c1·cb, −s1, c1·sb], [s1·cb, c1, s1·sb], [−sb, 0, cb]]
+        link[..., 0, 0], link[..., 0, 1], link[..., 0, 2] = c1 * cb, -s1, c1 * sb
+        link[..., 1, 0], link[..., 1, 1], link[..., 1, 2] = s1 * cb, c1, s1 * sb
+        link[..., 2, 0], link[..., 2, 2] = -sb, cb
+    return frames
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``np.cross`` of 3-vectors on the last axis, with its arithmetic (a1·b2 − a2·b1, …) and
+    without its per-call axis handling, which costs more than the products on these arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _jacobian(chain: LegChain) -> FloatArray:
     p = chain.points
     foot = p[..., 3, :]
     axis = chain.axis_pitch
     cols = [
-        np.cross(np.broadcast_to(_EZ, foot.shape), foot - p[..., 0, :]),
-        np.cross(axis, foot - p[..., 1, :]),
-        np.cross(axis, foot - p[..., 2, :]),
+        _cross(_EZ, foot - p[..., 0, :]),
+        _cross(axis, foot - p[..., 1, :]),
+        _cross(axis, foot - p[..., 2, :]),
     ]
     return np.stack(cols, axis=-1)
 
@@ -307,12 +327,12 @@ def _velocity_product(chain: LegChain, qd: FloatArray) -> FloatArray:
     w1 = qd[..., 0:1] * _EZ
     w2 = w1 + qd[..., 1:2] * axis
     w3 = w2 + qd[..., 2:3] * axis
-    alpha2 = qd[..., 1:2] * np.cross(w1, axis)
-    alpha3 = alpha2 + qd[..., 2:3] * np.cross(w2, axis)
+    alpha2 = qd[..., 1:2] * _cross(w1, axis)
+    alpha3 = alpha2 + qd[..., 2:3] * _cross(w2, axis)
     r1, r2, r3 = p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 1, :], p[..., 3, :] - p[..., 2, :]
-    a1 = np.cross(w1, np.cross(w1, r1))
-    a2 = a1 + np.cross(alpha2, r2) + np.cross(w2, np.cross(w2, r2))
-    return a2 + np.cross(alpha3, r3) + np.cross(w3, np.cross(w3, r3))
+    a1 = _cross(w1, _cross(w1, r1))
+    a2 = a1 + _cross(alpha2, r2) + _cross(w2, _cross(w2, r2))
+    return a2 + _cross(alpha3, r3) + _cross(w3, _cross(w3, r3))
 
 
 def _solve(jac: FloatArray, rhs: ArrayLike) -> FloatArray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot
+from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_y, rot_z
 from hexlab.kinematics import (
     UnreachableFootError,
     aggregate_com,
@@ -16,10 +16,11 @@ from hexlab.kinematics import (
     joint_accelerations,
     joint_motion,
     joint_rates,
+    leg_chain,
     leg_jacobian,
     relative_foot_motion,
 )
-from hexlab.robot import SIDE_SIGN, Robot
+from hexlab.robot import SIDE_SIGN, Robot, book_robot
 
 DEG = np.pi / 180.0
 
@@ -171,3 +172,15 @@ def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:
     above[0] = robot.hip_array[0] + [0.0, 0.001, -0.1]
     with pytest.raises(UnreachableFootError, match=r"leg 1 .*coxa offset"):
         inverse_kinematics(robot, above)
+
+
+def test_link_frames_are_the_products_of_the_elementary_rotations() -> None:
+    """leg_chain writes the frames element by element; they must be Rz(θ1), Rz(θ1)·Ry(β2) and
+    Rz(θ1)·Ry(β2 + β3), and the pitch axis the coxa frame's y axis, at any angles."""
+    q = np.random.default_rng(7).uniform(-np.pi, np.pi, (50, 6, 3))
+    chain = leg_chain(book_robot(), q)
+    coxa = rot_z(q[..., 0])
+    np.testing.assert_allclose(chain.frames[..., 0, :, :], coxa, atol=1e-15)
+    np.testing.assert_allclose(chain.frames[..., 1, :, :], coxa @ rot_y(q[..., 1]), atol=1e-15)
+    np.testing.assert_allclose(chain.frames[..., 2, :, :], coxa @ rot_y(q[..., 1] + q[..., 2]), atol=1e-15)
+    np.testing.assert_allclose(chain.axis_pitch, coxa @ np.array([0.0, 1.0, 0.0]), atol=1e-15)

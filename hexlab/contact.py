@@ -365,6 +365,7 @@ def contact_arm(
     params: ContactParams,
     *,
     depth: ArrayLike | None = None,
+    tilt: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """Moment arm ``r_i`` from H (the kinematic tip P_i3) to P'_i3 (App. A.10; the direction of
     Eqs. 4.45–4.47).
@@ -377,6 +378,7 @@ def contact_arm(
         normal_g: the terrain normal, G components, shape ``(..., 3)``.
         params: the contact parameters.
         depth: the real penetration of H (m), as in :func:`footpad_geometry`.
+        tilt: ``pad_tilt(tibia_dir_g, normal_g)`` when the caller has it already.
 
     Returns:
         ``r_i`` in G components (m), shape ``(..., 3)``.
@@ -384,7 +386,7 @@ def contact_arm(
     Raises:
         hexlab.errors.InputError: a zero direction or normal.
     """
-    delta, s_hat = pad_tilt(tibia_dir_g, normal_g)
+    delta, s_hat = pad_tilt(tibia_dir_g, normal_g) if tilt is None else tilt
     arm = footpad_geometry(delta, params, depth=depth).arm
     n = _unit(normal_g, "normal_g")
     return arm[..., :1] * s_hat + arm[..., 1:] * n

@@ -132,11 +132,11 @@ def foot_geometry(motion: MotionPlan, params: ContactParams) -> tuple[FloatArray
     world = motion.terrain.orientation
     chain = leg_chain(motion.robot, motion.q)
     tibia_body = chain.points[:, :, 3] - chain.points[:, :, 2]
-    tibia_g = np.einsum("ij,njk,nlk->nli", world.T, motion.base_rotation, tibia_body)
+    tibia_g = np.einsum("nik,nlk->nli", world.T @ motion.base_rotation, tibia_body)  # A^{GG0}·A^{G0L0}·t
     feet_g = motion.feet @ world
     normals_g = motion.terrain.normal(feet_g[..., 0], feet_g[..., 1])
-    arm = contact_arm(tibia_g, normals_g, params)
     delta, s_hat = pad_tilt(tibia_g, normals_g)
+    arm = contact_arm(tibia_g, normals_g, params, tilt=(delta, s_hat))
     return moment_map(arm, world), normals_g, delta, s_hat
 
 

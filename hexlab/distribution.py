@@ -240,15 +240,27 @@ class _Step:
         and the scale of each foot's friction row in the next μ* program, κ·F_n floored (N) so
         that an unloaded foot keeps a usable row. A foot carrying less than :data:`TOLERANCE` N
         is unloaded and needs no friction."""
-        normal, tangential = self.loads(x)
-        forces = x.reshape(-1, 3)[self.static]
-        loaded = np.einsum("si,si->s", forces, forces) > TOLERANCE * TOLERANCE
-        ratios = [
-            f_t / f_n if f_n > 0.0 else MU_CAP
-            for f_n, f_t, big in zip(normal.tolist(), tangential.tolist(), loaded.tolist())
-            if big
-        ]
-        return min(max(0.0, *ratios), MU_CAP), self.kappa * np.maximum(normal, self.load_floor)
+        if self.sides is None:
+            normal, tangential = self.loads(x)
+            forces = x.reshape(-1, 3)[self.static]
+            loaded = np.einsum("si,si->s", forces, forces) > TOLERANCE * TOLERANCE
+            ratios = [
+                f_t / f_n if f_n > 0.0 else MU_CAP
+                for f_n, f_t, big in zip(normal.tolist(), tangential.tolist(), loaded.tolist())
+                if big
+            ]
+            return min(max(0.0, *ratios), MU_CAP), self.kappa * np.maximum(normal, self.load_floor)
+        # the pyramid, in plain floats: a handful of feet, where each numpy call costs more than its work
+        s, sides, kappa = len(self.static), self.sides, self.kappa
+        loads = self._load_rows @ x  # the normals, then the faces
+        rows, f = loads.tolist(), x.tolist()
+        worst = 0.0
+        for j, foot in enumerate(self.static.tolist()):
+            fx, fy, fz = f[3 * foot : 3 * foot + 3]
+            if fx * fx + fy * fy + fz * fz > TOLERANCE * TOLERANCE:
+                f_n, f_t = rows[j], max(rows[s + sides * j : s + sides * (j + 1)]) / kappa
+                worst = max(worst, f_t / f_n if f_n > 0.0 else MU_CAP)
+        return min(worst, MU_CAP), kappa * np.maximum(loads[:s], self.load_floor)
 
     # ---- diagnostics -----------------------------------------------------------------------
     def violations(self, x: FloatArray, mu: float) -> list[Violation]:

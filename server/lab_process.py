@@ -100,7 +100,7 @@ class LabSupervisor:
     def __init__(self, first: LabProcess, host: str, api_url: str) -> None:
         self._host, self._api_url = host, api_url
         self._port = int(urlsplit(first.url).port or 0)
-        self._lab: LabProcess | None = first
+        self._lab = first
         self.url: str | None = first.url
         self.restarts = 0
         self._lock = threading.Lock()
@@ -117,16 +117,13 @@ class LabSupervisor:
         self._stopping.set()
         with self._lock:
             lab = self._lab
-        if lab is not None:
-            lab.stop(timeout)
+        lab.stop(timeout)
         self._thread.join(START_TIMEOUT_S + timeout)
 
     def _watch(self) -> None:
         streak, started = 0, time.monotonic()
         while True:
-            lab = self._lab
-            assert lab is not None
-            status = lab.proc.wait()
+            status = self._lab.proc.wait()
             if self._stopping.is_set():
                 return
             self.url = None

@@ -390,13 +390,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         free = disk.free_bytes()
         engine = runner.engine.describe()
         supervisor = getattr(app.state, "lab", None)  # server.lab_process.LabSupervisor under hexlab serve
-        lab_url = settings.lab_url if supervisor is None else supervisor.url
-        lab = {"state": "running" if lab_url else "not running", "restarts": 0}
+        if supervisor is None:
+            lab_url, lab = settings.lab_url, {"state": "running" if settings.lab_url else "not running", "restarts": 0}
+        else:
+            lab_url, lab = supervisor.url, supervisor.status()
         return {
             "status": "ok",
             "versions": versions,
             "lab_url": lab_url,
-            "lab": lab if supervisor is None else supervisor.status(),
+            "lab": lab,
             "jobs": {
                 "active": store.active,
                 "max_queue": settings.max_queue,

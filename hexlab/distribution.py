@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 from qpsolvers import Problem, solve_problem, sparse_solvers
 
+from hexlab import daqp_direct
 from hexlab.contact import friction_face_directions, friction_sides
 from hexlab.dynamics import AffineTorques
 from hexlab.robot import JOINT_NAMES
@@ -411,18 +412,27 @@ class _Batch:
         return _DaqpProblem(matrix, upper, lower, sense, e)
 
 
-def _steps(
+def _batches(
     affines: Sequence[AffineTorques], stances: NDArray[np.bool_], feet: Sequence[FootConstraints], torque_limit: float
-) -> list[_Step]:
-    """The :class:`_Step` of each time step, built in one :class:`_Batch` per stance (stance legs,
-    sliding feet, friction model and μ)."""
+) -> list[tuple[_Batch, list[int]]]:
+    """The steps of a run grouped by stance (stance legs, sliding feet, friction model and μ):
+    one :class:`_Batch` per group, with the indices of its steps in the run, in time order."""
     groups: dict[tuple[bytes, bytes, str, float], list[int]] = {}
     for k, (stance, f) in enumerate(zip(stances, feet)):
         legs = np.flatnonzero(stance)
         groups.setdefault((legs.tobytes(), f.sliding(legs).tobytes(), f.model, f.mu), []).append(k)
+    return [
+        (_Batch([affines[k] for k in members], [feet[k] for k in members], stances[members[0]], torque_limit), members)
+        for members in groups.values()
+    ]
+
+
+def _steps(
+    affines: Sequence[AffineTorques], stances: NDArray[np.bool_], feet: Sequence[FootConstraints], torque_limit: float
+) -> list[_Step]:
+    """The :class:`_Step` of each time step, built in one :class:`_Batch` per stance (:func:`_batches`)."""
     steps: dict[int, _Step] = {}
-    for members in groups.values():
-        batch = _Batch([affines[k] for k in members], [feet[k] for k in members], stances[members[0]], torque_limit)
+    for batch, members in _batches(affines, stances, feet, torque_limit):
         steps.update((k, _Step(batch, i)) for i, k in enumerate(members))
     return [steps[k] for k in range(len(affines))]
 
@@ -489,12 +499,126 @@ def distribute_run(
         The :class:`Distribution` of each step, in order.
     """
     outside = np.zeros(len(affines), dtype=bool) if zmp_outside is None else zmp_outside
-    out = []
-    for k, step in enumerate(_steps(affines, stances, feet, torque_limit)):
-        out.append(_distribute(step, affines[k], feet[k], solver, bool(outside[k])))
+    out: dict[int, Distribution] = {}
+
+    def done(k: int, dist: Distribution) -> None:
+        out[k] = dist
         if progress is not None:
-            progress(k + 1, len(affines))
-    return out
+            progress(len(out), len(affines))
+
+    for batch, members in _batches(affines, stances, feet, torque_limit):
+        staged = set(members)
+        if solver == "daqp" and batch.stated is not None and batch.mu_rows is not None:
+            staged = _distribute_feasible(batch, members, affines, done)
+        for i, k in enumerate(members):
+            if k in staged:
+                done(k, _distribute(_Step(batch, i), affines[k], feet[k], solver, bool(outside[k])))
+    return [out[k] for k in range(len(affines))]
+
+
+def _distribute_feasible(
+    batch: _Batch, members: list[int], affines: Sequence[AffineTorques], done: Callable[[int, Distribution], None]
+) -> set[int]:
+    """:func:`_distribute` of the steps of a pyramid batch (daqp) whose stated problem has a
+    solution, with the μ* iterations of :func:`_required` taken for all of them together (the
+    rows of each iteration written for every step still iterating at once). Hands each result
+    to ``done(k, distribution)``; returns the members left for the staged path (no solution)."""
+    legs, n, stated = batch.legs, batch.n, batch.stated
+    assert stated is not None
+    solved: list[tuple[int, int, _Solved]] = []
+    staged: set[int] = set()
+    qp = _DaqpBatch(batch.P, batch.q, stated)
+    for i, k in enumerate(members):
+        answer = qp.solve(i)
+        if answer is None:
+            staged.add(k)
+        else:
+            solved.append((i, k, answer))
+    if not solved:
+        return staged
+    rows = np.array([i for i, _, _ in solved])
+    x = np.stack([answer.x[:n] for _, _, answer in solved])
+    forces = np.zeros((len(solved), 6, 3))
+    forces[:, legs] = x.reshape(len(solved), -1, 3)
+    u = np.stack([affines[k].U for _, k, _ in solved])
+    torques = np.stack([affines[k].V for _, k, _ in solved]) + np.einsum("mlij,mlj->mli", u, forces)
+    needs = _required_all(batch, rows, x, forces)
+    labels = batch.labels
+    for j, (_, k, answer) in enumerate(solved):
+        binding = tuple(dict.fromkeys(labels[r] for r in np.flatnonzero(np.abs(answer.z) > DUAL_TOLERANCE).tolist()))
+        done(k, Distribution(forces=forces[j], torques=torques[j], feasible=True, binding=binding, friction=needs[j]))
+    return staged
+
+
+def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forces: FloatArray) -> list[FrictionNeed]:
+    """:func:`_required` (daqp, pyramid) of the batch's steps ``rows`` from the forces ``start``
+    (len(rows), n) that meet their stated problem (``forces`` the same, (len(rows), 6, 3)):
+    the same iterates, each iteration's rows written for all the steps still iterating at once."""
+    count, static = len(rows), batch.static
+    if len(static) == 0:
+        return [FrictionNeed(0.0, forces[j]) for j in range(count)]
+    program = batch.mu_rows
+    assert program is not None and batch.sides is not None
+    n, sides = batch.n, batch.sides
+    free = len(program.upper[0]) - len(static) * sides
+    q = np.zeros(n + 1)
+    q[n] = 1.0
+    lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, eps_prox=LP_PROX)
+    loads = np.stack([batch.load_rows[i] @ x for i, x in zip(rows.tolist(), start)])
+    lam, scale = _ratios_and_scales(batch, rows, start, loads)
+    previous = start.copy()
+    mu = np.full(count, np.nan)
+    found = np.zeros(count, dtype=bool)
+    active = np.arange(count)
+    for _ in range(MU_ITERATIONS):
+        if not len(active):
+            break
+        steps = rows[active]
+        program.matrix[steps, free:, :n] = (
+            batch.face_rows[steps] - (lam[active] * batch.kappa)[:, None, None] * batch.n_face_rows[steps]
+        )
+        program.matrix[steps, free:, n] = -np.repeat(scale[active], sides, axis=1)
+        program.upper[steps, free - 1] = lam[active] + 1.0
+        going = []
+        for j, i in zip(active.tolist(), steps.tolist()):
+            answer = lp.solve(i)
+            if answer is None:
+                continue  # no forces meet the other rows: μ* is nan
+            if answer.x[n] >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
+                mu[j], found[j] = lam[j], True
+                continue
+            previous[j] = answer.x[:n]
+            loads[j] = batch.load_rows[i] @ previous[j]
+            going.append(j)
+        active = np.array(going, dtype=np.intp)
+        if len(active):
+            lam[active], scale[active] = _ratios_and_scales(batch, rows[active], previous[active], loads[active])
+    mu[active], found[active] = lam[active], True  # the iterations ran out: the last iterate's ratio
+    need_forces = np.zeros((count, 6, 3))
+    need_forces[:, batch.legs] = previous.reshape(count, -1, 3)
+    return [
+        FrictionNeed(float(mu[j]), need_forces[j]) if found[j] else FrictionNeed(float("nan"), None)
+        for j in range(count)
+    ]
+
+
+def _ratios_and_scales(
+    batch: _Batch, rows: NDArray[np.intp], x: FloatArray, loads: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:meth:`_Step.ratio_and_scale` (pyramids) of the batch's steps ``rows`` under forces x
+    (len(rows), n), given their loads ``_load_rows @ x`` (len(rows), s + s·sides): the largest
+    friction ratio of each step and its row scales (len(rows), s)."""
+    s, sides, kappa = len(batch.static), batch.sides, batch.kappa
+    assert sides is not None
+    normal = loads[:, :s]
+    tangential = loads[:, s:].reshape(len(rows), s, sides).max(axis=2) / kappa
+    feet = x.reshape(len(rows), -1, 3)[:, batch.static]
+    loaded = (
+        feet[..., 0] * feet[..., 0] + feet[..., 1] * feet[..., 1] + feet[..., 2] * feet[..., 2] > TOLERANCE * TOLERANCE
+    )
+    ratio = np.divide(tangential, normal, out=np.full(normal.shape, MU_CAP), where=normal > 0.0)
+    worst = np.where(loaded, ratio, 0.0).max(axis=1, initial=0.0)
+    return np.minimum(worst, MU_CAP), kappa * np.maximum(normal, batch.load_floor[rows][:, None])
 
 
 def _distribute(
@@ -775,6 +899,21 @@ def _daqp(
     The duals returned are those of the inequality rows."""
     settings = {} if eps_prox is None else {"eps_prox": eps_prox}
     x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense, **settings)
+    return _daqp_answer(int(exitflag), x, info["lam"], P, q, matrix, upper, equalities)
+
+
+def _daqp_answer(
+    exitflag: int,
+    x: FloatArray,
+    lam: FloatArray,
+    P: FloatArray,
+    q: FloatArray,
+    matrix: FloatArray,
+    upper: FloatArray,
+    equalities: int,
+) -> _Solved | None:
+    """daqp's answer (exit flag, x, multipliers of all rows) as :func:`_daqp` returns it: None
+    if infeasible, Clarabel's answer where daqp failed without proving infeasibility."""
     if exitflag == DAQP_INFEASIBLE:
         return None
     if exitflag < 1:
@@ -787,7 +926,25 @@ def _daqp(
             upper[:equalities],
             np.zeros((0, 3, len(q))),
         )
-    return _Solved(np.asarray(x), np.asarray(info["lam"])[equalities:], np.zeros(0))
+    return _Solved(np.asarray(x), np.asarray(lam)[equalities:], np.zeros(0))
+
+
+class _DaqpBatch:
+    """:func:`_daqp` on the problems of a batch, one shape (``P``, ``q`` per problem on a
+    leading axis or shared), solved by :class:`hexlab.daqp_direct.Batch`; the rows are read at
+    each :meth:`solve`, so rows rewritten between solves are those solved."""
+
+    def __init__(self, P: FloatArray, q: FloatArray, problem: _DaqpProblem, eps_prox: float | None = None) -> None:
+        self.P, self.q, self.problem = P, q, problem
+        self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, eps_prox)
+
+    def solve(self, i: int) -> _Solved | None:
+        """Problem ``i`` (its x and duals are views, overwritten by its next solve)."""
+        exitflag, problem = self.qp.solve(i), self.problem
+        P, q = (self.P[i] if self.P.ndim == 3 else self.P), (self.q[i] if self.q.ndim == 2 else self.q)
+        return _daqp_answer(
+            exitflag, self.qp.x[i], self.qp.lam[i], P, q, problem.matrix[i], problem.upper[i], problem.equalities
+        )
 
 
 def _clarabel(

@@ -1,0 +1,193 @@
+"""daqp's C solver ``daqp_quadprog`` called directly, for the many small QPs of a run.
+
+``daqp.solve`` spends more time on its Python side (memoryviews, new output arrays, the
+``info`` dict) than on a force-distribution QP itself: about 6 µs of a 13 µs call. The same C
+function is exported by the ``daqp`` extension module; here it is called through :mod:`ctypes`
+with the problem's arrays given by address, so a batch of problems of one shape (the steps of a
+run with the same stance) is solved with no conversion and no allocation per problem.
+
+The answers are those of ``daqp.solve`` bit for bit: the same C function on the same arrays with
+the same settings (``daqp_default_settings``, and the proximal weight where given). Only the
+layout of daqp's problem and result structs is assumed (unchanged from 0.9 to 0.11); for any
+other daqp version, or where the library cannot be opened, :class:`Batch` calls ``daqp.solve``
+instead, with the same results.
+
+Problem, in daqp's convention: ``min ½xᵀHx + fᵀx`` s.t. ``lower ≤ A·x ≤ upper``, each row an
+inequality (sense 0) or an equality (sense 5); no simple bounds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from importlib.metadata import version
+
+import daqp
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+LAYOUT_VERSIONS = ("0.9.", "0.10.", "0.11.")
+"""daqp releases whose ``DAQPProblem`` and ``DAQPResult`` structs are the ones declared here."""
+_SETTINGS_BYTES = 512
+"""Room for daqp's ``DAQPSettings`` (136 bytes in 0.11), filled by ``daqp_default_settings``."""
+_EPS_PROX_OFFSET = 56
+"""Byte offset of ``eps_prox`` in ``DAQPSettings``: five doubles, two ints, one double before it."""
+
+
+class _Problem(ctypes.Structure):
+    _fields_ = [
+        ("n", ctypes.c_int),
+        ("m", ctypes.c_int),
+        ("ms", ctypes.c_int),
+        ("H", ctypes.c_void_p),
+        ("f", ctypes.c_void_p),
+        ("A", ctypes.c_void_p),
+        ("bupper", ctypes.c_void_p),
+        ("blower", ctypes.c_void_p),
+        ("sense", ctypes.c_void_p),
+        ("break_points", ctypes.c_void_p),
+        ("nh", ctypes.c_int),
+        ("problem_type", ctypes.c_int),
+    ]
+
+
+class _Result(ctypes.Structure):
+    _fields_ = [
+        ("x", ctypes.c_void_p),
+        ("lam", ctypes.c_void_p),
+        ("fval", ctypes.c_double),
+        ("soft_slack", ctypes.c_double),
+        ("exitflag", ctypes.c_int),
+        ("iter", ctypes.c_int),
+        ("nodes", ctypes.c_int),
+        ("solve_time", ctypes.c_double),
+        ("setup_time", ctypes.c_double),
+    ]
+
+
+def _library() -> ctypes.CDLL | None:
+    """The daqp extension module opened as a C library, or None where its structs may differ."""
+    if not version("daqp").startswith(LAYOUT_VERSIONS) or daqp.__file__ is None:
+        return None
+    try:
+        lib = ctypes.CDLL(daqp.__file__)
+        lib.daqp_quadprog.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.daqp_quadprog.restype = None
+        lib.daqp_default_settings.argtypes = [ctypes.c_void_p]
+        lib.daqp_default_settings.restype = None
+    except (OSError, AttributeError):
+        return None
+    return lib
+
+
+_LIB = _library()
+DIRECT = _LIB is not None
+"""Whether :class:`Batch` calls daqp's C function directly (else through ``daqp.solve``)."""
+
+
+def _settings(eps_prox: float | None) -> ctypes.Array[ctypes.c_char]:
+    """daqp's default settings, with the proximal weight ``eps_prox`` where given."""
+    assert _LIB is not None
+    settings = ctypes.create_string_buffer(_SETTINGS_BYTES)
+    _LIB.daqp_default_settings(settings)
+    if eps_prox is not None:
+        ctypes.c_double.from_buffer(settings, _EPS_PROX_OFFSET).value = eps_prox
+    return settings
+
+
+def _rows(array: FloatArray, ndim: int, count: int) -> tuple[int, int]:
+    """Address of ``array``'s first problem and the byte stride between problems (0 if shared)."""
+    if not array.flags.c_contiguous or array.dtype != np.float64:
+        raise TypeError("daqp_direct: arrays must be C-contiguous float64")
+    if array.ndim == ndim + 1:
+        if len(array) != count:
+            raise TypeError(f"daqp_direct: {len(array)} problems where {count} are given")
+        return array.ctypes.data, array.strides[0]
+    return array.ctypes.data, 0
+
+
+class Batch:
+    """``count`` QPs of one shape, each solved on demand into :attr:`x` and :attr:`lam`.
+
+    Args:
+        H: the Hessians (count, n, n), or one (n, n) for all.
+        f: the linear terms (count, n), or one (n,) for all.
+        A: the constraint rows (count, r, n).
+        upper: the upper bounds (count, r).
+        lower: the lower bounds (count, r) (−1e30 where none; equal to upper on equalities).
+        sense: the kind of each row (r,) int32: 0 inequality, 5 equality.
+        eps_prox: daqp's proximal weight (positive for an LP), else daqp's default.
+
+    The arrays are read at each :meth:`solve`, not copied: rows written between solves are
+    those solved.
+
+    Raises:
+        TypeError: an array is not C-contiguous float64 (sense int32, one per row), or a
+            per-problem array does not hold ``count`` problems.
+
+    Attributes:
+        x: (count, n) the primal solution of each problem solved.
+        lam: (count, r) the multipliers of its rows.
+    """
+
+    def __init__(
+        self,
+        H: FloatArray,
+        f: FloatArray,
+        A: FloatArray,
+        upper: FloatArray,
+        lower: FloatArray,
+        sense: NDArray[np.int32],
+        eps_prox: float | None = None,
+    ) -> None:
+        count, rows, n = A.shape
+        self.x = np.empty((count, n))
+        self.lam = np.empty((count, rows))
+        self._arrays = (H, f, A, upper, lower, sense)
+        self._eps_prox = eps_prox
+        if _LIB is None:
+            return
+        if sense.dtype != np.int32 or not sense.flags.c_contiguous or sense.shape != (rows,):
+            raise TypeError("daqp_direct: sense must be C-contiguous int32, one per row")
+        self._H, self._f, self._A, self._upper, self._lower, self._x, self._lam = (
+            _rows(H, 2, count),
+            _rows(f, 1, count),
+            _rows(A, 2, count),
+            _rows(upper, 1, count),
+            _rows(lower, 1, count),
+            _rows(self.x, 1, count),
+            _rows(self.lam, 1, count),
+        )
+        self._problem = _Problem(n, rows, 0, sense=sense.ctypes.data)
+        self._result = _Result()
+        self._settings = _settings(eps_prox)
+        self._call = (ctypes.byref(self._result), ctypes.byref(self._problem), self._settings)
+
+    def solve(self, i: int) -> int:
+        """Solve problem ``i``; its answer is in ``x[i]`` and ``lam[i]``.
+
+        Args:
+            i: the problem's index, 0 ≤ i < count.
+
+        Returns:
+            daqp's exit flag: 1 (or 2) solved, −1 infeasible, other values below 1 failures.
+        """
+        if _LIB is None:
+            H, f, A, upper, lower, sense = self._arrays
+            settings = {} if self._eps_prox is None else {"eps_prox": self._eps_prox}
+            x, _, exitflag, info = daqp.solve(
+                H[i] if H.ndim == 3 else H, f[i] if f.ndim == 2 else f, A[i], upper[i], lower[i], sense, **settings
+            )
+            self.x[i], self.lam[i] = x, info["lam"]
+            return int(exitflag)
+        problem, result = self._problem, self._result
+        problem.H = self._H[0] + i * self._H[1]
+        problem.f = self._f[0] + i * self._f[1]
+        problem.A = self._A[0] + i * self._A[1]
+        problem.bupper = self._upper[0] + i * self._upper[1]
+        problem.blower = self._lower[0] + i * self._lower[1]
+        result.x = self._x[0] + i * self._x[1]
+        result.lam = self._lam[0] + i * self._lam[1]
+        _LIB.daqp_quadprog(*self._call)
+        return int(result.exitflag)

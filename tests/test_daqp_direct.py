@@ -1,0 +1,114 @@
+"""daqp's C solver called directly (hexlab.daqp_direct) answers as ``daqp.solve`` does, bit for bit,
+and the batched force distribution of a run equals the step-by-step one."""
+
+from __future__ import annotations
+
+from importlib.metadata import version
+
+import daqp
+import numpy as np
+import pytest
+
+from hexlab import daqp_direct, presets
+from hexlab.contact import terrain_basis
+from hexlab.distribution import FootConstraints, distribute, distribute_run
+from hexlab.dynamics import InverseDynamics
+from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
+from hexlab.planner import plan
+
+
+def _problems(count: int = 40, seed: int = 3) -> tuple[np.ndarray, ...]:
+    """Random strictly convex QPs of a distribution's shape: 9 unknowns, 6 equalities, 24 rows ≤;
+    every fourth infeasible."""
+    rng = np.random.default_rng(seed)
+    n, rows = 9, 30
+    M = rng.normal(size=(count, n, n))
+    H = M @ M.transpose(0, 2, 1) + np.eye(n)
+    f = rng.normal(size=(count, n))
+    A = rng.normal(size=(count, rows, n))
+    upper = rng.uniform(0.5, 2.0, size=(count, rows))
+    upper[:, :6] = rng.normal(scale=0.1, size=(count, 6))
+    lower = np.full((count, rows), -1e30)
+    lower[:, :6] = upper[:, :6]
+    A[::4, 7] = -A[::4, 6]  # every fourth problem asks a·x ≤ −1 and −a·x ≤ −1: infeasible
+    upper[::4, 6:8] = -1.0
+    sense = np.zeros(rows, dtype=np.int32)
+    sense[:6] = 5
+    return H, f, A, upper, lower, sense
+
+
+def test_the_locked_daqp_is_called_directly() -> None:
+    assert version("daqp").startswith(daqp_direct.LAYOUT_VERSIONS)
+    assert daqp_direct.DIRECT
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_answers_equal_daqp_solve_bit_for_bit(direct: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    if not direct:
+        monkeypatch.setattr(daqp_direct, "_LIB", None)
+    H, f, A, upper, lower, sense = _problems()
+    batch = daqp_direct.Batch(H, f, A, upper, lower, sense)
+    solved = 0
+    for i in range(len(A)):
+        exitflag = batch.solve(i)
+        x, _, expected, info = daqp.solve(H[i], f[i], A[i], upper[i], lower[i], sense)
+        assert exitflag == expected
+        if exitflag >= 1:
+            solved += 1
+            assert np.array_equal(batch.x[i], x) and np.array_equal(batch.lam[i], info["lam"])
+    assert solved == len(A) - len(A[::4])  # the infeasible ones have exit flag −1
+
+
+def test_a_shared_zero_hessian_with_the_proximal_weight_is_an_lp() -> None:
+    _, _, A, upper, lower, sense = _problems(seed=5)
+    n = A.shape[2]
+    P, q = np.zeros((n, n)), np.linspace(-1.0, 1.0, n)
+    batch = daqp_direct.Batch(P, q, A, upper, lower, sense, eps_prox=1e-3)
+    for i in range(len(A)):
+        exitflag = batch.solve(i)
+        x, _, expected, info = daqp.solve(P, q, A[i], upper[i], lower[i], sense, eps_prox=1e-3)
+        assert exitflag == expected
+        if exitflag >= 1:
+            assert np.array_equal(batch.x[i], x) and np.array_equal(batch.lam[i], info["lam"])
+
+
+def test_rows_rewritten_between_solves_are_the_rows_solved() -> None:
+    H, f, A, upper, lower, sense = _problems(count=1)
+    batch = daqp_direct.Batch(H, f, A, upper, lower, sense)
+    batch.solve(0)
+    first = batch.x[0].copy()
+    f[0] += 1.0  # the arrays are read at each solve, not copied
+    batch.solve(0)
+    x, *_ = daqp.solve(H[0], f[0], A[0], upper[0], lower[0], sense)
+    assert not np.array_equal(batch.x[0], first) and np.array_equal(batch.x[0], x)
+
+
+def test_arrays_it_cannot_pass_by_address_are_refused() -> None:
+    H, f, A, upper, lower, sense = _problems(count=2)
+    with pytest.raises(TypeError, match="C-contiguous float64"):
+        daqp_direct.Batch(H, f, A[:, :, ::-1], upper, lower, sense)
+    with pytest.raises(TypeError, match="int32"):
+        daqp_direct.Batch(H, f, A, upper, lower, sense.astype(np.int64))
+
+
+@pytest.mark.parametrize("preset", ["tripod-flat", "bank-crab"])
+def test_the_batched_distribution_of_a_run_equals_the_step_by_step_one(preset: str) -> None:
+    scenario = presets.load(preset)
+    motion = plan(scenario)
+    rm = robot_model(motion.robot)
+    q, v, a = pinocchio_states(rm, motion)
+    gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
+    bases = motion.terrain.orientation @ terrain_basis(normals)
+    feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model="pyramid4") for k in range(len(motion.t))]
+    steps = InverseDynamics(rm).steps(q, v, a, gammas)
+    limit = motion.robot.torque_limit
+    run = distribute_run(steps, motion.contact, feet, limit)
+    assert sum(d.feasible for d in run) > len(run) // 2
+    for k in range(0, len(run), 3):
+        one = distribute(steps[k], motion.contact[k], feet[k], limit)
+        got = run[k]
+        assert np.array_equal(got.forces, one.forces) and np.array_equal(got.torques, one.torques)
+        assert (got.feasible, got.tipping, got.binding) == (one.feasible, one.tipping, one.binding)
+        assert got.friction.mu == one.friction.mu or (np.isnan(got.friction.mu) and np.isnan(one.friction.mu))
+        if one.friction.forces is not None:
+            assert got.friction.forces is not None and np.array_equal(got.friction.forces, one.friction.forces)

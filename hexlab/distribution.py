@@ -37,7 +37,7 @@ from qpsolvers import Problem, solve_problem, sparse_solvers
 
 from hexlab import daqp_direct
 from hexlab.contact import friction_face_directions, friction_sides
-from hexlab.dynamics import AffineTorques
+from hexlab.dynamics import AffineRun, AffineTorques
 from hexlab.robot import JOINT_NAMES
 
 FloatArray = NDArray[np.float64]
@@ -312,21 +312,28 @@ class _DaqpProblem(NamedTuple):
 
 
 class _Batch:
-    """The rows of :class:`_Step` for m steps with the same stance legs, sliding feet, friction
-    model and μ, each on a leading axis of length m (numpy does the m steps in one call)."""
+    """The rows of :class:`_Step` for the m steps ``members`` of a run with the same stance legs,
+    sliding feet, friction model and μ, each on a leading axis of length m (numpy does the m
+    steps in one call)."""
 
     def __init__(
-        self, affines: Sequence[AffineTorques], feet: Sequence[FootConstraints], stance: NDArray[np.bool_], limit: float
+        self,
+        run: AffineRun,
+        members: list[int],
+        feet: Sequence[FootConstraints],
+        stance: NDArray[np.bool_],
+        limit: float,
     ) -> None:
-        m, first = len(affines), feet[0]
+        m, first = len(members), feet[0]
         self.legs = legs = np.flatnonzero(stance)
         k = len(legs)
         self.n = n = 3 * k
         self.limit = limit
-        self.u_block = _block_diag(np.stack([a.U for a in affines])[:, legs])  # (m, n, n)
-        self.v = np.stack([a.V for a in affines])[:, legs].reshape(m, n)
-        self.A = np.stack([a.A_base for a in affines])[:, legs].transpose(0, 2, 1, 3).reshape(m, 6, n)
-        self.b = np.stack([a.b_base for a in affines])
+        at = np.array(members)[:, None], legs  # the members' stance legs
+        self.u_block = _block_diag(run.U[at])  # (m, n, n)
+        self.v = run.V[at].reshape(m, n)
+        self.A = run.A_base[at].transpose(0, 2, 1, 3).reshape(m, 6, n)
+        self.b = run.b_base[members]
         basis = np.stack([f.basis for f in feet])[:, legs]  # (m, k, 3, 3), columns e1, e2, n
         self.normals = _block_diag(basis[:, :, None, :, 2])  # (m, k, n): row i is n_i·F_i
         self.sides = friction_sides(first.model)
@@ -417,12 +424,14 @@ def _batches(
 ) -> list[tuple[_Batch, list[int]]]:
     """The steps of a run grouped by stance (stance legs, sliding feet, friction model and μ):
     one :class:`_Batch` per group, with the indices of its steps in the run, in time order."""
-    groups: dict[tuple[bytes, bytes, str, float], list[int]] = {}
-    for k, (stance, f) in enumerate(zip(stances, feet)):
-        legs = np.flatnonzero(stance)
-        groups.setdefault((legs.tobytes(), f.sliding(legs).tobytes(), f.model, f.mu), []).append(k)
+    run = AffineRun.of(affines)
+    groups: dict[tuple[int, bytes, str, float], list[int]] = {}
+    codes = (np.asarray(stances, dtype=np.int64) << np.arange(6)).sum(axis=1).tolist()  # the stance legs as bits
+    for k, (code, f) in enumerate(zip(codes, feet)):
+        sliding = b"" if f.slip_rows is None else f.sliding(np.flatnonzero(stances[k])).tobytes()
+        groups.setdefault((code, sliding, f.model, f.mu), []).append(k)
     return [
-        (_Batch([affines[k] for k in members], [feet[k] for k in members], stances[members[0]], torque_limit), members)
+        (_Batch(run, members, [feet[k] for k in members], stances[members[0]], torque_limit), members)
         for members in groups.values()
     ]
 
@@ -499,6 +508,7 @@ def distribute_run(
         The :class:`Distribution` of each step, in order.
     """
     outside = np.zeros(len(affines), dtype=bool) if zmp_outside is None else zmp_outside
+    run = AffineRun.of(affines)
     out: dict[int, Distribution] = {}
 
     def done(k: int, dist: Distribution) -> None:
@@ -506,18 +516,18 @@ def distribute_run(
         if progress is not None:
             progress(len(out), len(affines))
 
-    for batch, members in _batches(affines, stances, feet, torque_limit):
+    for batch, members in _batches(run, stances, feet, torque_limit):
         staged = set(members)
         if solver == "daqp" and batch.stated is not None and batch.mu_rows is not None:
-            staged = _distribute_feasible(batch, members, affines, done)
+            staged = _distribute_feasible(batch, members, run, done)
         for i, k in enumerate(members):
             if k in staged:
-                done(k, _distribute(_Step(batch, i), affines[k], feet[k], solver, bool(outside[k])))
+                done(k, _distribute(_Step(batch, i), run[k], feet[k], solver, bool(outside[k])))
     return [out[k] for k in range(len(affines))]
 
 
 def _distribute_feasible(
-    batch: _Batch, members: list[int], affines: Sequence[AffineTorques], done: Callable[[int, Distribution], None]
+    batch: _Batch, members: list[int], run: AffineRun, done: Callable[[int, Distribution], None]
 ) -> set[int]:
     """:func:`_distribute` of the steps of a pyramid batch (daqp) whose stated problem has a
     solution, with the μ* iterations of :func:`_required` taken for all of them together (the
@@ -540,8 +550,8 @@ def _distribute_feasible(
     x = np.stack([answer.x[:n] for _, _, answer in solved])
     forces = np.zeros((len(solved), 6, 3))
     forces[:, legs] = x.reshape(len(solved), -1, 3)
-    u = np.stack([affines[k].U for _, k, _ in solved])
-    torques = np.stack([affines[k].V for _, k, _ in solved]) + np.einsum("mlij,mlj->mli", u, forces)
+    at = [k for _, k, _ in solved]
+    torques = run.V[at] + np.einsum("mlij,mlj->mli", run.U[at], forces)
     needs = _required_all(batch, rows, x, forces)
     labels = batch.labels
     for j, (_, k, answer) in enumerate(solved):

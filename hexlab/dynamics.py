@@ -14,7 +14,9 @@ RNEA through their planned q̇, q̈. τ is the torque the actuator applies to th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 import pinocchio as pin
@@ -95,7 +97,7 @@ class InverseDynamics:
         """
         return self.steps(q[None], v[None], a[None], gammas[None])[0]
 
-    def steps(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> list[AffineTorques]:
+    def steps(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineRun:
         """:meth:`step` of every time step of a run: pinocchio per step, the foot maps K of all
         steps at once.
 
@@ -106,7 +108,7 @@ class InverseDynamics:
             gammas: contact-moment maps (n, 6, 3, 3) (N·m per N).
 
         Returns:
-            The :class:`AffineTorques` of each step, in order.
+            The :class:`AffineTorques` of each step, in order, held as arrays over the run.
         """
         model, data = self.model, self.data
         n, frames = len(q), self.rm.foot_frames
@@ -122,17 +124,64 @@ class InverseDynamics:
             pin.computeCentroidalMomentumTimeVariation(model, data, q[k], v[k], a[k])
             com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
         maps = force_to_generalized(jacobians, gammas)  # (n, 6, nv, 3)
-        V, U = rnea[:, self.joint_rows], -maps[:, self._legs, self.joint_rows]
-        A_base, b_base = maps[:, :, :6], rnea[:, :6]
-        return [
-            AffineTorques(
-                V=V[k],
-                U=U[k],
-                A_base=A_base[k],
-                b_base=b_base[k],
-                com=com[k],
-                centroidal=centroidal[k],
-                centroidal_rate=rate[k],
-            )
-            for k in range(n)
-        ]
+        return AffineRun(
+            V=rnea[:, self.joint_rows],
+            U=-maps[:, self._legs, self.joint_rows],
+            A_base=maps[:, :, :6],
+            b_base=rnea[:, :6],
+            com=com,
+            centroidal=centroidal,
+            centroidal_rate=rate,
+        )
+
+
+@dataclass(frozen=True)
+class AffineRun(Sequence[AffineTorques]):
+    """The :class:`AffineTorques` of every time step of a run, each field with a leading time axis
+    (n, ...): ``V`` (n, 6, 3), ``U`` (n, 6, 3, 3), ``A_base`` (n, 6, 6, 3), ``b_base`` (n, 6),
+    ``com`` (n, 3), ``centroidal`` and ``centroidal_rate`` (n, 6), in the units and frames of
+    :class:`AffineTorques`. As a sequence, item k is step k's :class:`AffineTorques` (views)."""
+
+    V: FloatArray
+    U: FloatArray
+    A_base: FloatArray
+    b_base: FloatArray
+    com: FloatArray
+    centroidal: FloatArray
+    centroidal_rate: FloatArray
+
+    @classmethod
+    def of(cls, steps: Sequence[AffineTorques]) -> AffineRun:
+        """The run of ``steps`` (itself if it is one).
+
+        Args:
+            steps: the steps, in order.
+
+        Returns:
+            An :class:`AffineRun` holding them.
+        """
+        if isinstance(steps, AffineRun):
+            return steps
+        fields = ("V", "U", "A_base", "b_base", "com", "centroidal", "centroidal_rate")
+        return cls(**{name: np.array([getattr(s, name) for s in steps]) for name in fields})
+
+    def __len__(self) -> int:
+        return len(self.V)
+
+    @overload
+    def __getitem__(self, k: int) -> AffineTorques: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> AffineRun: ...
+
+    def __getitem__(self, k: int | slice) -> AffineTorques | AffineRun:
+        kind = AffineRun if isinstance(k, slice) else AffineTorques
+        return kind(
+            V=self.V[k],
+            U=self.U[k],
+            A_base=self.A_base[k],
+            b_base=self.b_base[k],
+            com=self.com[k],
+            centroidal=self.centroidal[k],
+            centroidal_rate=self.centroidal_rate[k],
+        )

@@ -7,7 +7,7 @@ the dynamics summary keys and the per-step diagnostics.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -178,8 +178,8 @@ def dynamics_series(
     limit = robot.torque_limit
 
     steps = dyn.steps(q, v, a, gammas)
-    com = np.array([s.com for s in steps])
-    centroidal = np.array([s.centroidal for s in steps])  # momenta about the COM (pinocchio)
+    com = steps.com
+    centroidal = steps.centroidal  # momenta about the COM (pinocchio)
     linear = centroidal[:, :3]
     angular_o = np.cross(com, linear) + centroidal[:, 3:]
     feet_down = motion.contact.sum(1)
@@ -189,7 +189,7 @@ def dynamics_series(
         out=np.full(n, np.nan),
         where=feet_down > 0,
     )  # no feet down: no ZMP, the step tips
-    zmp_xy = required_zmp(com, np.array([s.centroidal_rate for s in steps]), robot.mass, ground)
+    zmp_xy = required_zmp(com, steps.centroidal_rate, robot.mass, ground)
     margins = margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, g=GRAVITY)
 
     forces = np.zeros((n, 6, 3))
@@ -226,11 +226,9 @@ def dynamics_series(
         for leg, joint in zip(*np.nonzero(swing_over[row])):
             value = float(torques[row, leg, joint])
             problems.add(int(row), [Violation("torque", int(leg) + 1, abs(value) - limit, JOINT_NAMES[joint], value)])
-    a_base = np.array([s.A_base for s in steps])  # (n, 6 feet, 6 rows, 3)
+    a_base = steps.A_base  # (n, 6 feet, 6 rows, 3)
     stance_forces = np.where(motion.contact[..., None], forces, 0.0)
-    base_residual = np.abs(
-        np.einsum("nlij,nlj->ni", a_base, stance_forces) - np.array([s.b_base for s in steps]) - residual
-    ).max(axis=1)
+    base_residual = np.abs(np.einsum("nlij,nlj->ni", a_base, stance_forces) - steps.b_base - residual).max(axis=1)
 
     smooth_tau_max = float(np.abs(torques).max())
     impact_tau_max = None
@@ -425,7 +423,7 @@ def _steps(count: int) -> str:
 
 
 def _cone_mu_max(
-    steps: list[AffineTorques],
+    steps: Sequence[AffineTorques],
     contact: NDArray[np.bool_],
     feet: list[FootConstraints],
     limit: float,
@@ -503,7 +501,7 @@ def _superpose_impacts(
     world: FloatArray,
     forces: FloatArray,
     torques: FloatArray,
-    steps: list[AffineTorques],
+    steps: Sequence[AffineTorques],
 ) -> NDArray[np.bool_]:
     """Add the compliant touchdown impact (book Eqs. 4.21, 4.35) on top of the distribution; returns the
     touchdown samples (n,) it changed.

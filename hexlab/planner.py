@@ -262,19 +262,6 @@ class TrunkPlan:
             out[:2] += distance * self.direction
         return out
 
-    def ground_pose(self, t: float) -> tuple[FloatArray, float]:
-        """P0's ground position and yaw at one time.
-
-        Args:
-            t: the time (s), clamped to the run.
-
-        Returns:
-            The position (x, y) in G, shape ``(2,)`` (m), and the yaw θ (rad).
-        """
-        s = self.speed.integral(np.array([min(max(t, 0.0), self.t_end)]))
-        xy, yaw = self.path(s)
-        return xy[0], float(yaw[0])
-
 
 class GroundProfile:
     """The ground under the body along the path, smoothed over about half a stride.
@@ -491,7 +478,8 @@ def plan(scenario: Scenario) -> MotionPlan:
             f"body moves S = {scenario.gait.stroke / scenario.gait.duty_factor:.4f} m per cycle, so "
             f"the feet fall behind the body by {drift * 1000:.1f} mm per cycle"
         )
-    legs = [_footholds(scenario, terrain, gait, trunk, neutral[i], i, t) for i in range(6)]
+    placed = _neutral_footholds(scenario, terrain, gait, trunk, neutral)
+    legs = [_footholds(scenario, terrain, gait, trunk, placed[i], i, t) for i in range(6)]
     swings = [swing for _, leg_swings in legs for swing in leg_swings]
     method1 = scenario.terrain.landing_heights is not None
     swung = _swing_paths(t, terrain if not method1 else None, swings, scenario.gait.swing_rise_fraction)
@@ -557,49 +545,79 @@ _Swing = tuple[FloatArray, FloatArray, float, float, float]
 """A swing of one leg: lift point and landing (G), lift-off and touchdown times (s), apex height (m)."""
 
 
+def _neutral_footholds(
+    scenario: Scenario, terrain: Terrain, gait: Gait, trunk: TrunkPlan, neutral: FloatArray
+) -> list[FloatArray]:
+    """Each leg's footholds at its neutral point (G), in the order :func:`_footholds` places
+    them, evaluated for all legs at once: the first support's, then each landing's (the
+    ``neutral`` foothold rule), or the one at t = 0 alone (``stride``, ``stroke``). Heights are
+    the terrain's, except under Method I (landing heights given), where :func:`_footholds` sets
+    them; shape ``(count, 3)`` per leg."""
+    fixed = scenario.gait.foothold_rule != "neutral"
+    times: list[float] = []
+    legs: list[int] = []
+    for leg in range(6):
+        placed = [0.0] if fixed else _landing_times(gait, leg)
+        times += placed
+        legs += [leg] * len(placed)
+    xy, yaw = trunk.path(trunk.speed.integral(np.clip(np.array(times), 0.0, trunk.t_end)))
+    cos, sin = np.array([math.cos(a) for a in yaw.tolist()]), np.array([math.sin(a) for a in yaw.tolist()])
+    nx, ny = neutral[legs, 0], neutral[legs, 1]
+    points = np.column_stack([xy[:, 0] + (cos * nx - sin * ny), xy[:, 1] + (sin * nx + cos * ny), np.zeros(len(times))])
+    if scenario.terrain.landing_heights is None:
+        points[:, 2] = terrain.height(points[:, 0], points[:, 1])
+    counts = np.bincount(legs, minlength=6)
+    return np.split(points, np.cumsum(counts)[:-1])
+
+
+def _landing_times(gait: Gait, leg: int) -> list[float]:
+    """The times (s) at which the ``neutral`` rule places one leg's footholds: mid-way through
+    its first support, then through the support after each swing."""
+    clock = gait.clock
+    swings = gait.swing_windows(leg)
+    lift_phases = [float(clock.phase(lift)) for lift, _ in swings] + [float(clock.cycles)]
+    starts = [0.0] + [float(clock.phase(land)) for _, land in swings]
+    return [_mid_support(gait, a, b) for a, b in zip(starts, lift_phases)]
+
+
+def _mid_support(gait: Gait, start: float, end: float) -> float:
+    """Time (s) at which a support phase spanning global phases [start, end] is half done.
+
+    A full support (DF long, or longer where a swing window was dropped) is centred; one cut
+    short by the start or the end of the run is centred where its full length would be, clamped
+    to the run (the body rests before t0 and after t3)."""
+    if end - start >= gait.duty_factor - 1e-9:
+        mid = 0.5 * (start + end)
+    elif start <= 0.0:
+        mid = end - gait.duty_factor / 2.0
+    else:
+        mid = start + gait.duty_factor / 2.0
+    return float(gait.clock.time(min(max(mid, 0.0), float(gait.clock.cycles))))
+
+
 def _footholds(
     scenario: Scenario,
     terrain: Terrain,
     gait: Gait,
     trunk: TrunkPlan,
-    neutral: FloatArray,
+    placed: FloatArray,
     leg: int,
     t: FloatArray,
 ) -> tuple[list[_Support], list[_Swing]]:
-    """The support phases and swings of one leg, in time order (footholds with support slip)."""
+    """The support phases and swings of one leg, in time order (footholds with support slip),
+    from its neutral footholds ``placed`` (:func:`_neutral_footholds`)."""
     g, sl = scenario.gait, scenario.slip
     method1 = scenario.terrain.landing_heights is not None
-    clock = gait.clock
     swings = gait.swing_windows(leg)
-    nx, ny = float(neutral[0]), float(neutral[1])
 
-    def foothold(time: float, z_prev: float | None, swing_index: int) -> FloatArray:
-        xy, yaw = trunk.ground_pose(time)
-        c, s = math.cos(yaw), math.sin(yaw)
-        point = xy + np.array([c * nx - s * ny, s * nx + c * ny])  # rot_z(yaw) @ neutral, in the plane
+    def foothold(index: int, z_prev: float | None) -> FloatArray:
+        point = placed[index].copy()
         if method1:
             table = scenario.terrain.landing_heights
             assert table is not None  # method1 means the table is given
-            z = 0.0 if z_prev is None else z_prev + table[leg][swing_index]
-        else:
-            z = float(terrain.height(point[0], point[1]))
-        return np.array([point[0], point[1], z])
+            point[2] = 0.0 if z_prev is None else z_prev + table[leg][index - 1]
+        return point
 
-    def mid_support(start: float, end: float) -> float:
-        """Time at which a support phase spanning global phases [start, end] is half done.
-
-        A full support (DF long, or longer where a swing window was dropped) is centred; one cut
-        short by the start or the end of the run is centred where its full length would be,
-        clamped to the run (the body rests before t0 and after t3)."""
-        if end - start >= gait.duty_factor - 1e-9:
-            mid = 0.5 * (start + end)
-        elif start <= 0.0:
-            mid = end - gait.duty_factor / 2.0
-        else:
-            mid = start + gait.duty_factor / 2.0
-        return float(clock.time(min(max(mid, 0.0), float(clock.cycles))))
-
-    lift_phases = [float(clock.phase(lift)) for lift, _ in swings] + [float(clock.cycles)]
     fixed_swing = g.foothold_rule != "neutral"
     stride = g.stroke / g.duty_factor
     swing_length = stride if g.foothold_rule == "stride" else g.stroke
@@ -609,11 +627,11 @@ def _footholds(
             lead = g.stroke * (0.5 - elapsed)
         else:  # stroke: every foot falls behind by S − s0 per swing; centre that drift on neutral
             lead = 0.5 * len(swings) * (stride - swing_length)
-        start = foothold(0.0, None, 0)
+        start = foothold(0, None)
         hold = trunk.advance(start, lead)
         hold[2] = start[2] if method1 else float(terrain.height(hold[0], hold[1]))
     else:
-        hold = foothold(mid_support(0.0, lift_phases[0]), None, 0)
+        hold = foothold(0, None)
     support_start = 0.0
     boundaries = [*swings, (float(t[-1]), float(t[-1]))]
     supports: list[_Support] = []
@@ -631,7 +649,7 @@ def _footholds(
             else:
                 landing[2] = float(terrain.height(landing[0], landing[1]))
         else:
-            landing = foothold(mid_support(float(clock.phase(land)), lift_phases[index + 1]), lift_point[2], index)
+            landing = foothold(index + 1, float(lift_point[2]))
         if method1:
             rise = max(
                 scenario.terrain.swing_heights[leg][index] if scenario.terrain.swing_heights else g.swing_height,

@@ -11,6 +11,7 @@ import urllib.request
 import numpy as np
 import pytest
 
+import server.lab.run as run_module
 from hexlab import presets
 from hexlab.frames import quaternion_to_matrix
 from hexlab.planner import plan
@@ -191,13 +192,13 @@ def slow_dynamics(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every step's force distribution 2 ms longer: a long run, however fast the code and machine."""
     import hexlab.distribution
 
-    distribute = hexlab.distribution._distribute
+    made = hexlab.distribution.Distribution
 
-    def slow_distribute(*args, **kwargs):
+    def slow_distribution(*args, **kwargs):  # each step's result is made once, on either path
         time.sleep(0.002)
-        return distribute(*args, **kwargs)
+        return made(*args, **kwargs)
 
-    monkeypatch.setattr(hexlab.distribution, "_distribute", slow_distribute)
+    monkeypatch.setattr(hexlab.distribution, "Distribution", slow_distribution)
 
 
 def test_a_long_recompute_shows_its_progress_and_clears_it(lab, slow_dynamics) -> None:
@@ -440,6 +441,34 @@ def test_controller_change_produces_a_new_run(recorder: _Recorder) -> None:
         assert not recorder.errors
     finally:
         ctl.close()
+
+
+def test_the_dynamics_run_while_the_preview_is_shown_and_the_full_view_follows_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    events: list[str] = []
+    computing = threading.Event()
+
+    def slow_preview(view: RunView) -> None:  # a tab that takes long to show the new motion
+        events.append("preview shown")
+        assert computing.wait(10.0), "the dynamics did not start while the preview was shown"
+        time.sleep(0.2)
+        events.append("preview done")
+
+    monkeypatch.setattr(run_module, "PROGRESS_DELAY_S", 0.0)  # report from the first step
+    ctl = RunController(
+        presets.load(presets.DEFAULT),
+        on_preview=slow_preview,
+        on_result=lambda view: events.append("result"),
+        on_progress=lambda p: computing.set(),
+    )
+    try:
+        gen = ctl.request()
+        assert gen is not None and ctl.wait(gen, timeout=60)
+    finally:
+        ctl.close()
+    assert events == ["preview shown", "preview done", "result"]
+    assert ctl.current is not None and ctl.current.complete
 
 
 def test_a_long_full_run_reports_progress_a_few_times_a_second(slow_dynamics) -> None:

@@ -523,8 +523,9 @@ class RunController:
                 log.exception("planning failed")
             self._fail(gen, explain(err))
             return
-        if self._deliver(gen, view, self.on_preview):
-            self._full.submit((gen, scenario, view))
+        if self._is_current(gen):
+            self._full.submit((gen, scenario, view))  # the dynamics start while the preview is shown
+            self._deliver(gen, view, self.on_preview)
 
     def _run_full(self, item: tuple[int, Scenario, RunView]) -> None:
         gen, scenario, view = item
@@ -540,6 +541,9 @@ class RunController:
             return
         result.extras["lab_note"] = note
         self.cache.put(scenario, dyn, result)
+        with self._delivered:  # the full view follows its preview, never the other way round
+            while self._done_generation < gen and gen == self.generation:
+                self._delivered.wait(0.1)
         self._deliver(gen, view.with_result(result, dyn, note), self.on_result)
 
     def _deliver(self, gen: int, view: RunView, callback: Callable[[RunView], None]) -> bool:

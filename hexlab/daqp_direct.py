@@ -66,6 +66,10 @@ class _Result(ctypes.Structure):
     ]
 
 
+_PROBLEM_BYTES, _RESULT_BYTES = ctypes.sizeof(_Problem), ctypes.sizeof(_Result)
+_PROBLEM_DTYPE, _RESULT_DTYPE = np.dtype(_Problem), np.dtype(_Result)
+
+
 def _library() -> ctypes.CDLL | None:
     """The daqp extension module opened as a C library, or None where its structs may differ."""
     if not version("daqp").startswith(LAYOUT_VERSIONS) or daqp.__file__ is None:
@@ -96,15 +100,14 @@ def _settings(eps_prox: float | None) -> ctypes.Array[ctypes.c_char]:
     return settings
 
 
-def _rows(array: FloatArray, ndim: int, count: int) -> tuple[int, int]:
-    """Address of ``array``'s first problem and the byte stride between problems (0 if shared)."""
+def _addresses(array: FloatArray, ndim: int, count: int) -> NDArray[np.uint64]:
+    """Address of each problem's block of ``array`` (the same block for all if it is shared)."""
     if not array.flags.c_contiguous or array.dtype != np.float64:
         raise TypeError("daqp_direct: arrays must be C-contiguous float64")
-    if array.ndim == ndim + 1:
-        if len(array) != count:
-            raise TypeError(f"daqp_direct: {len(array)} problems where {count} are given")
-        return array.ctypes.data, array.strides[0]
-    return array.ctypes.data, 0
+    if array.ndim == ndim + 1 and len(array) != count:
+        raise TypeError(f"daqp_direct: {len(array)} problems where {count} are given")
+    stride = array.strides[0] if array.ndim == ndim + 1 else 0
+    return np.uint64(array.ctypes.data) + np.arange(count, dtype=np.uint64) * np.uint64(stride)
 
 
 class Batch:
@@ -120,7 +123,8 @@ class Batch:
         eps_prox: daqp's proximal weight (positive for an LP), else daqp's default.
 
     The arrays are read at each :meth:`solve`, not copied: rows written between solves are
-    those solved.
+    those solved. daqp's problem and result structs of all ``count`` problems are made once, in
+    two numpy arrays, so a solve is one foreign call.
 
     Raises:
         TypeError: an array is not C-contiguous float64 (sense int32, one per row), or a
@@ -150,19 +154,16 @@ class Batch:
             return
         if sense.dtype != np.int32 or not sense.flags.c_contiguous or sense.shape != (rows,):
             raise TypeError("daqp_direct: sense must be C-contiguous int32, one per row")
-        self._H, self._f, self._A, self._upper, self._lower, self._x, self._lam = (
-            _rows(H, 2, count),
-            _rows(f, 1, count),
-            _rows(A, 2, count),
-            _rows(upper, 1, count),
-            _rows(lower, 1, count),
-            _rows(self.x, 1, count),
-            _rows(self.lam, 1, count),
-        )
-        self._problem = _Problem(n, rows, 0, sense=sense.ctypes.data)
-        self._result = _Result()
+        problems = np.zeros(count, dtype=_PROBLEM_DTYPE)
+        problems["n"], problems["m"], problems["sense"] = n, rows, sense.ctypes.data
+        for name, array, ndim in (("H", H, 2), ("f", f, 1), ("A", A, 2), ("bupper", upper, 1), ("blower", lower, 1)):
+            problems[name] = _addresses(array, ndim, count)
+        results = np.zeros(count, dtype=_RESULT_DTYPE)
+        results["x"], results["lam"] = _addresses(self.x, 1, count), _addresses(self.lam, 1, count)
+        self._problems, self._results, self._exitflags = problems, results, results["exitflag"]
         self._settings = _settings(eps_prox)
-        self._call = (ctypes.byref(self._result), ctypes.byref(self._problem), self._settings)
+        self._problem0, self._result0 = problems.ctypes.data, results.ctypes.data
+        self._quadprog = _LIB.daqp_quadprog
 
     def solve(self, i: int) -> int:
         """Solve problem ``i``; its answer is in ``x[i]`` and ``lam[i]``.
@@ -181,13 +182,5 @@ class Batch:
             )
             self.x[i], self.lam[i] = x, info["lam"]
             return int(exitflag)
-        problem, result = self._problem, self._result
-        problem.H = self._H[0] + i * self._H[1]
-        problem.f = self._f[0] + i * self._f[1]
-        problem.A = self._A[0] + i * self._A[1]
-        problem.bupper = self._upper[0] + i * self._upper[1]
-        problem.blower = self._lower[0] + i * self._lower[1]
-        result.x = self._x[0] + i * self._x[1]
-        result.lam = self._lam[0] + i * self._lam[1]
-        _LIB.daqp_quadprog(*self._call)
-        return int(result.exitflag)
+        self._quadprog(self._result0 + _RESULT_BYTES * i, self._problem0 + _PROBLEM_BYTES * i, self._settings)
+        return int(self._exitflags[i])

@@ -34,6 +34,7 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 from qpsolvers import Problem, solve_problem, sparse_solvers
+from scipy import sparse
 
 from hexlab import daqp_direct
 from hexlab.contact import friction_face_directions, friction_sides
@@ -876,8 +877,6 @@ def _qp(
     """
     if solver != "daqp":
         if solver in sparse_solvers:  # they take CSC matrices; a dense one would be converted with a warning
-            from scipy import sparse
-
             P, G, A = sparse.csc_matrix(P), sparse.csc_matrix(G), sparse.csc_matrix(A)
         problem = Problem(P, q, G, h, A if A.shape[0] else None, b if A.shape[0] else None)
         solution = solve_problem(problem, solver=solver)
@@ -939,6 +938,10 @@ def _daqp_answer(
     return _Solved(np.asarray(x), np.asarray(lam)[equalities:], np.zeros(0))
 
 
+_NO_CONES = np.zeros(0)
+_NO_CONES.flags.writeable = False
+
+
 class _DaqpBatch:
     """:func:`_daqp` on the problems of a batch, one shape (``P``, ``q`` per problem on a
     leading axis or shared), solved by :class:`hexlab.daqp_direct.Batch`; the rows are read at
@@ -951,6 +954,8 @@ class _DaqpBatch:
     def solve(self, i: int) -> _Solved | None:
         """Problem ``i`` (its x and duals are views, overwritten by its next solve)."""
         exitflag, problem = self.qp.solve(i), self.problem
+        if exitflag >= 1:  # solved: the common case, without the fallback's arguments
+            return _Solved(self.qp.x[i], self.qp.lam[i, problem.equalities :], _NO_CONES)
         P, q = (self.P[i] if self.P.ndim == 3 else self.P), (self.q[i] if self.q.ndim == 2 else self.q)
         return _daqp_answer(
             exitflag, self.qp.x[i], self.qp.lam[i], P, q, problem.matrix[i], problem.upper[i], problem.equalities
@@ -963,22 +968,28 @@ def _clarabel(
     """As :func:`_qp` plus second-order cones ``cones[c] @ x ∈ SOC³`` (first row the bound),
     solved by Clarabel (interior point)."""
     import clarabel
-    from scipy import sparse
 
     n = P.shape[0]
-    matrix = sparse.csc_matrix(np.vstack([A.reshape(-1, n), G, -cones.reshape(-1, n)]))
+    matrix = _csc(np.vstack([A.reshape(-1, n), G, -cones.reshape(-1, n)]))
     rhs = np.concatenate([b, h, np.zeros(3 * len(cones))])
     kinds = [clarabel.ZeroConeT(len(b)), clarabel.NonnegativeConeT(len(h))]
     kinds += [clarabel.SecondOrderConeT(3) for _ in range(len(cones))]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solution = clarabel.DefaultSolver(
-        sparse.triu(sparse.csc_matrix(P)).tocsc(), q, matrix, rhs, kinds, settings
-    ).solve()
+    solution = clarabel.DefaultSolver(_csc(np.triu(P)), q, matrix, rhs, kinds, settings).solve()
     if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
         return None
     z = np.asarray(solution.z)
     return _Solved(np.asarray(solution.x), z[len(b) : len(b) + len(h)], z[len(b) + len(h) :].reshape(-1, 3)[:, 0])
+
+
+def _csc(matrix: FloatArray) -> sparse.csc_matrix:
+    """``matrix`` (r, c) as a CSC matrix of its nonzero entries, each column's in row order: what
+    ``scipy.sparse.csc_matrix(matrix)`` gives, made from the index arrays at a quarter of its cost."""
+    nonzero = matrix.T != 0
+    starts = np.zeros(matrix.shape[1] + 1, dtype=np.int32)
+    np.cumsum(nonzero.sum(axis=1), out=starts[1:])
+    return sparse.csc_matrix((matrix.T[nonzero], np.nonzero(nonzero)[1].astype(np.int32), starts), shape=matrix.shape)
 
 
 @lru_cache(maxsize=32)

@@ -488,7 +488,8 @@ def margins_over_time(
     The same quantities as :func:`ssm`, :func:`nesm`, :func:`dgsm` and :func:`polygon_margin`,
     evaluated for every step at once. The run is split into stretches of constant contact; in
     each, the stance feet stand still (or slip slowly), so the support polygon's vertex order is
-    taken from the stretch's first step and the margins are computed for all its steps together.
+    taken from the stretch's first step, and the margins of all stretches whose polygons have the
+    same number of vertices are computed together.
 
     Args:
         com: system COM per step in G0, shape ``(n, 3)`` (m).
@@ -520,13 +521,17 @@ def margins_over_time(
         zp = np.asarray(zmp_xy, dtype=float)
         out["zmp_margin_m"] = np.full(n, -np.inf)
     change = np.flatnonzero(np.any(down[1:] != down[:-1], axis=1)) + 1
+    polygons: dict[int, list[tuple[NDArray[np.intp], NDArray[np.intp]]]] = {}  # by vertex count
     for start, stop in zip(np.r_[0, change], np.r_[change, n]):
         legs = np.flatnonzero(down[start])
-        steps = slice(start, stop)
         v = legs[support_polygon(f[start, legs])]
-        if v.size < 3:
-            continue
-        pa, pb = f[steps][:, v], f[steps][:, np.roll(v, -1)]
+        if v.size >= 3:
+            polygons.setdefault(v.size, []).append((np.arange(start, stop), v))
+    for stretches in polygons.values():  # the stretches of one polygon size, all at once
+        steps = np.concatenate([k for k, _ in stretches])
+        v = np.concatenate([np.broadcast_to(v, (len(k), len(v))) for k, v in stretches])  # (steps, vertices)
+        rows = steps[:, None]
+        pa, pb = f[rows, v], f[rows, np.roll(v, -1, axis=1)]
         d = pb - pa
         e = d / np.linalg.norm(d, axis=-1, keepdims=True)
         w = c[steps, None, :] - pa
@@ -538,9 +543,10 @@ def margins_over_time(
         side = e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0]
         h = np.where(side < 0.0, -barrier, barrier)
         weakest = np.argmin(h, axis=1)
-        out["nesm_m"][steps] = h[np.arange(len(h)), weakest]
-        edge_legs[steps, 0] = v[weakest] + 1
-        edge_legs[steps, 1] = np.roll(v, -1)[weakest] + 1
+        every = np.arange(len(h))
+        out["nesm_m"][steps] = h[every, weakest]
+        edge_legs[steps, 0] = v[every, weakest] + 1
+        edge_legs[steps, 1] = np.roll(v, -1, axis=1)[every, weakest] + 1
         if dynamic:
             h_pa = ang[steps, None, :] - _cross(pa, lin[steps, None, :])
             h_l = np.sum(h_pa * e, axis=-1)

@@ -117,8 +117,7 @@ class InverseDynamics:
         com, centroidal, rate = np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6))
         for k in range(n):
             rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
-            pin.computeJointJacobians(model, data, q[k])
-            pin.updateFramePlacements(model, data)
+            pin.computeJointJacobians(model, data, q[k])  # a frame's Jacobian takes its joint's placement
             for i, frame in enumerate(frames):
                 jacobians[k, i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
             pin.computeCentroidalMomentumTimeVariation(model, data, q[k], v[k], a[k])

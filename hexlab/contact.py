@@ -270,12 +270,15 @@ def _segment_moments(a: FloatArray, d: float) -> tuple[FloatArray, FloatArray]:
     ) / 192.0
 
     q = a / (d - a)
-    q_series = np.minimum(q, _SERIES_Q)
-    scale = 2.0 * a**2.5 * np.sqrt(d - a)
-    m1_series = scale * _binomial_beta_series(q_series, 1)
-    m2_series = scale * a * _binomial_beta_series(q_series, 2)
     thin = q <= _SERIES_Q
-    return np.where(thin, m1_series, m1_closed), np.where(thin, m2_series, m2_closed)
+    if not thin.any():
+        return m1_closed, m2_closed
+    m1, m2 = np.array(m1_closed), np.array(m2_closed)  # the series only where it is used
+    a_thin, q_thin = np.broadcast_to(a, thin.shape)[thin], q[thin]
+    scale = 2.0 * a_thin**2.5 * np.sqrt(d - a_thin)
+    m1[thin] = scale * _binomial_beta_series(q_thin, 1)
+    m2[thin] = scale * a_thin * _binomial_beta_series(q_thin, 2)
+    return m1, m2
 
 
 def _binomial_beta_series(q: FloatArray, k: int) -> FloatArray:
@@ -354,8 +357,10 @@ def pad_tilt(tibia_dir_g: ArrayLike, normal_g: ArrayLike) -> tuple[FloatArray, F
     tangential = _tangential(up, n)
     size = np.linalg.norm(tangential, axis=-1, keepdims=True)
     delta = np.arctan2(size[..., 0], np.abs(along[..., 0]))
-    fallback = terrain_basis(n)[..., 0]
-    s_hat = np.where(size > _DEGENERATE, tangential / np.maximum(size, _DEGENERATE), fallback)
+    s_hat = tangential / np.maximum(size, _DEGENERATE)
+    flat = size[..., 0] <= _DEGENERATE
+    if flat.any():  # the tibia along the normal: the default tangent, where it is needed only
+        s_hat[flat] = terrain_basis(np.broadcast_to(n, s_hat.shape)[flat])[..., 0]
     return delta[()], s_hat
 
 

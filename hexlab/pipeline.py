@@ -31,7 +31,6 @@ from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violat
 from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.energy import electrical_power, summarise_power, total_power
 from hexlab.frames import matrix_to_quaternion
-from hexlab.kinematics import leg_chain
 from hexlab.model import RobotModel, build_model
 from hexlab.planner import MotionPlan
 from hexlab.results import joint_columns, leg_columns
@@ -130,7 +129,7 @@ def foot_geometry(motion: MotionPlan, params: ContactParams) -> tuple[FloatArray
         normals in G (n, 6, 3), the pad tilt δ (n, 6) (rad) and its direction ŝ in G (n, 6, 3).
     """
     world = motion.terrain.orientation
-    chain = leg_chain(motion.robot, motion.q)
+    chain = motion.legs
     tibia_body = chain.points[:, :, 3] - chain.points[:, :, 2]
     tibia_g = np.einsum("nik,nlk->nli", world.T @ motion.base_rotation, tibia_body)  # A^{GG0}·A^{G0L0}·t
     feet_g = motion.feet @ world

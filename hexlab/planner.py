@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,11 +22,13 @@ from scipy.interpolate import CubicSpline
 from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_z
 from hexlab.gait import CycleClock, Gait
 from hexlab.kinematics import (
+    LegChain,
     UnreachableFootError,
     aggregate_com,
     chain_com,
     inverse_kinematics,
     joint_motion,
+    leg_chain,
     relative_foot_motion,
 )
 from hexlab.profiles import StepSum, step, step_accel, step_rate
@@ -102,6 +105,12 @@ class MotionPlan:
     def cycle_ends(self) -> FloatArray:
         """End time of each gait cycle (s)."""
         return self.gait.clock.ends
+
+    @cached_property
+    def legs(self) -> LegChain:
+        """The legs' forward kinematics at ``q`` for every step (body frame L0, m); :func:`plan`
+        keeps the chain it computed for the joint rates, so readers share it."""
+        return leg_chain(self.robot, self.q)
 
 
 def cycle_clock(scenario: Scenario) -> CycleClock:
@@ -513,7 +522,7 @@ def plan(scenario: Scenario) -> MotionPlan:
     base_rot = world @ rot
     com_body = chain_com(robot, chain)
     base_pos = state.position @ world.T
-    return MotionPlan(
+    motion = MotionPlan(
         scenario=scenario,
         robot=robot,
         terrain=terrain,
@@ -537,6 +546,8 @@ def plan(scenario: Scenario) -> MotionPlan:
         distance=float(trunk.speed.integral(np.array([t[-1]]))[0]),
         warnings=warnings,
     )
+    motion.__dict__["legs"] = chain  # MotionPlan.legs, the chain of q already computed
+    return motion
 
 
 _Support = tuple[FloatArray, float, float]

@@ -47,7 +47,6 @@ from hexlab.errors import (
     VpError,
 )
 from hexlab.frames import matrix_to_quaternion
-from hexlab.kinematics import leg_chain
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result
 from hexlab.robot import JOINT_NAMES, LEG_NAMES
@@ -176,7 +175,7 @@ class RunView:
 def build_view(scenario: Scenario, motion: MotionPlan) -> RunView:
     """Per-frame arrays of a plan: base pose, link poses in L0, feet, contacts, COM, normals."""
     n = len(motion.t)
-    chain = leg_chain(motion.robot, motion.q)
+    chain = motion.legs
     link_pos = chain.points.reshape(n, 24, 3)
     rotations = chain.frames[:, :, [0, 1, 2, 2]]  # footpad: the tibia's axes
     link_wxyz = matrix_to_quaternion(rotations).reshape(n, 24, 4)

@@ -491,7 +491,9 @@ def plan(scenario: Scenario) -> MotionPlan:
     legs = [_footholds(scenario, terrain, gait, trunk, placed[i], i, t) for i in range(6)]
     swings = [swing for _, leg_swings in legs for swing in leg_swings]
     method1 = scenario.terrain.landing_heights is not None
-    swung = _swing_paths(t, terrain if not method1 else None, swings, scenario.gait.swing_rise_fraction)
+    # on the plane h = 0 a swing between two points of it never dips below both, so no probe can cut it
+    probed = None if method1 or isinstance(terrain, FlatTerrain) else terrain
+    swung = _swing_paths(t, probed, swings, scenario.gait.swing_rise_fraction)
     paths, first = [], 0
     for i, (supports, leg_swings) in enumerate(legs):
         leg_swung = swung[first : first + len(leg_swings)]

@@ -554,10 +554,15 @@ def _distribute_feasible(
     at = [k for _, k, _ in solved]
     torques = run.V[at] + np.einsum("mlij,mlj->mli", run.U[at], forces)
     needs = _required_all(batch, rows, x, forces)
-    labels = batch.labels
-    for j, (_, k, answer) in enumerate(solved):
-        binding = tuple(dict.fromkeys(labels[r] for r in np.flatnonzero(np.abs(answer.z) > DUAL_TOLERANCE).tolist()))
-        done(k, Distribution(forces=forces[j], torques=torques[j], feasible=True, binding=binding, friction=needs[j]))
+    binds = np.abs(np.stack([answer.z for _, _, answer in solved])) > DUAL_TOLERANCE
+    names: dict[bytes, tuple[str, ...]] = {}  # the binding rows' names, once per pattern of rows
+    for j, (_, k, _) in enumerate(solved):
+        key = binds[j].tobytes()
+        if key not in names:
+            names[key] = tuple(dict.fromkeys(batch.labels[r] for r in np.flatnonzero(binds[j]).tolist()))
+        done(
+            k, Distribution(forces=forces[j], torques=torques[j], feasible=True, binding=names[key], friction=needs[j])
+        )
     return staged
 
 
@@ -575,7 +580,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     q = np.zeros(n + 1)
     q[n] = 1.0
     lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, eps_prox=LP_PROX)
-    loads = np.stack([batch.load_rows[i] @ x for i, x in zip(rows.tolist(), start)])
+    loads = np.matmul(batch.load_rows[rows], start[..., None])[..., 0]
     lam, scale = _ratios_and_scales(batch, rows, start, loads)
     previous = start.copy()
     mu = np.full(count, np.nan)
@@ -599,10 +604,10 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
                 mu[j], found[j] = lam[j], True
                 continue
             previous[j] = answer.x[:n]
-            loads[j] = batch.load_rows[i] @ previous[j]
             going.append(j)
         active = np.array(going, dtype=np.intp)
         if len(active):
+            loads[active] = np.matmul(batch.load_rows[rows[active]], previous[active][..., None])[..., 0]
             lam[active], scale[active] = _ratios_and_scales(batch, rows[active], previous[active], loads[active])
     mu[active], found[active] = lam[active], True  # the iterations ran out: the last iterate's ratio
     need_forces = np.zeros((count, 6, 3))

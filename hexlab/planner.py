@@ -504,11 +504,11 @@ def plan(scenario: Scenario) -> MotionPlan:
     feet_a = np.stack([p.a for p in paths], axis=1)
     slip = np.stack([p.slip for p in paths], axis=1)
 
-    rot = state.rotation
+    rot, omega, omega_dot = state.rotation, state.omega, state.omega_dot  # each computed once
     k, k_dot, k_ddot = relative_foot_motion(
         rot,
-        state.omega,
-        state.omega_dot,
+        omega,
+        omega_dot,
         feet - state.position[:, None, :],
         feet_v - state.velocity[:, None, :],
         feet_a - state.acceleration[:, None, :],
@@ -534,8 +534,8 @@ def plan(scenario: Scenario) -> MotionPlan:
         base_rotation=base_rot,
         base_velocity=state.velocity @ world.T,
         base_acceleration=state.acceleration @ world.T,
-        omega=state.omega @ world.T,
-        omega_dot=state.omega_dot @ world.T,
+        omega=omega @ world.T,
+        omega_dot=omega_dot @ world.T,
         q=q,
         qd=qd,
         qdd=qdd,

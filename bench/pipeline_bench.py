@@ -5,7 +5,9 @@ Run with ``make bench`` (or ``python -m bench.pipeline_bench [--rounds 5]``). Pr
 (tripod-flat, and the DF 3/4 crab bank-crab), the stage medians in µs per step and the ratio of
 the whole dynamic run to the floor, per round: min, median and max over the rounds. The floor of
 a step is one bare ``pinocchio.rnea`` at its state plus one bare ``daqp.solve`` of the step's own
-stated QP (the same shape and data the distribution solves first). Then the kinematics-only run
+stated QP (the same shape and data the distribution solves first); a second floor calls daqp's C
+function directly (:mod:`hexlab.daqp_direct`, as the pipeline does) instead of ``daqp.solve``,
+and the ratio is given against both. Then the kinematics-only run
 in µs per step and the batch throughput: three-cycle tripod-flat scenarios per second per core.
 
 Times are CPU time of this process (``time.process_time``), which the other processes on a
@@ -24,7 +26,7 @@ import daqp
 import numpy as np
 import pinocchio as pin
 
-from hexlab import presets
+from hexlab import daqp_direct, presets
 from hexlab.contact import terrain_basis
 from hexlab.distribution import FootConstraints, distribute, distribute_run
 from hexlab.dynamics import InverseDynamics
@@ -121,6 +123,13 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
             pin.rnea(rm.model, data, q[k], v[k], a[k])
             daqp.solve(*qps[k])
 
+    direct = [daqp_direct.Batch(*(np.asarray(x)[None] for x in qp[:5]), qp[5]) for qp in qps]
+
+    def floor_direct() -> None:
+        for k in range(n):
+            pin.rnea(rm.model, data, q[k], v[k], a[k])
+            direct[k].solve(0)
+
     rows: dict[str, Any] = {
         "planning + IK (plan)": _cpu_us(lambda: plan(scenario), n),
         "  of which IK + rates + accelerations": _cpu_us(ik, n),
@@ -128,16 +137,21 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
         "QP distribution + μ*": _cpu_us(qp_all, n),
         "stability (SSM, NESM, DGSM, ZMP)": _cpu_us(stability_all, n),
     }
-    whole, floors, ratios = [], [], []
-    for _ in range(rounds):  # run and floor in turns, so the machine's load weighs on both alike
+    whole, floors, lows, ratios, direct_ratios = [], [], [], [], []
+    for _ in range(rounds):  # run and floors in turns, so the machine's load weighs on all alike
         w, f = _cpu_us(lambda: simulate(scenario), n, repeats=3), _cpu_us(floor, n, repeats=3)
+        low = _cpu_us(floor_direct, n, repeats=3)
         whole.append(w)
         floors.append(f)
+        lows.append(low)
         ratios.append(w / f)
+        direct_ratios.append(w / low)
     rows["whole dynamic run (simulate)"] = statistics.median(whole)
     rows["floor: one RNEA + one daqp solve"] = statistics.median(floors)
+    rows["floor, daqp's C function called directly"] = statistics.median(lows)
     rows["steps"] = n
     rows["ratios"] = ratios
+    rows["direct_ratios"] = direct_ratios
     return rows
 
 
@@ -166,7 +180,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for preset in PRESETS:
         rows = preset_rows(preset, args.rounds)
         results[preset] = rows
-        ratios = rows.pop("ratios")
+        ratios, direct_ratios = rows.pop("ratios"), rows.pop("direct_ratios")
         n = rows.pop("steps")
         print(f"hexlab pipeline benchmark: preset {preset}, {n} steps, CPU µs per step (medians)")
         print(f"{'stage':40s} {'µs / step':>10s}")
@@ -176,8 +190,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"{'ratio whole run / floor':40s} {statistics.median(ratios):10.2f}   "
             f"(min {min(ratios):.2f}, max {max(ratios):.2f} over {len(ratios)} rounds)"
         )
+        print(
+            f"{'ratio whole run / direct-call floor':40s} {statistics.median(direct_ratios):10.2f}   "
+            f"(min {min(direct_ratios):.2f}, max {max(direct_ratios):.2f})"
+        )
         print()
-        rows["ratios"] = ratios
+        rows["ratios"], rows["direct_ratios"] = ratios, direct_ratios
     kin = kinematics_us()
     batch = batch_per_core()
     print(f"{'kinematics-only run, tripod-flat':40s} {kin:10.1f} µs / step")

@@ -815,22 +815,23 @@ def _joint_range_warnings(robot: Robot, q: FloatArray, qd: FloatArray, t: FloatA
     """Warnings where a joint leaves its range or speed limit (:data:`hexlab.robot.JOINT_RANGES_DEG`)."""
     out = []
     limits = robot.joint_limits()
-    for leg in range(6):
-        for j, name in enumerate(JOINT_NAMES):
-            lo, hi = limits[leg, j]
-            angle = q[:, leg, j]
-            bad = (angle < lo - 1e-9) | (angle > hi + 1e-9)
-            if bad.any():
-                k = int(np.argmax(bad))
-                out.append(
-                    f"leg {leg + 1}: {name} angle {angle[k] / DEG:.1f}° at t = {t[k]:.2f} s is outside "
-                    f"[{lo / DEG:.0f}°, {hi / DEG:.0f}°]"
-                )
-            fast = np.abs(qd[:, leg, j]) > robot.joint_speed_limit
-            if fast.any():
-                k = int(np.argmax(np.abs(qd[:, leg, j])))
-                out.append(
-                    f"leg {leg + 1}: {name} turns at {qd[k, leg, j]:+.1f} rad/s at t = {t[k]:.2f} s, beyond "
-                    f"the ±{robot.joint_speed_limit:g} rad/s speed limit"
-                )
+    outside = ((q < limits[..., 0] - 1e-9) | (q > limits[..., 1] + 1e-9)).any(axis=0)  # (6, 3)
+    fast = (np.abs(qd) > robot.joint_speed_limit).any(axis=0)
+    for leg, j in zip(*np.nonzero(outside | fast)):  # only the joints that break a limit, in order
+        name = JOINT_NAMES[j]
+        lo, hi = limits[leg, j]
+        angle = q[:, leg, j]
+        bad = (angle < lo - 1e-9) | (angle > hi + 1e-9)
+        if bad.any():
+            k = int(np.argmax(bad))
+            out.append(
+                f"leg {leg + 1}: {name} angle {angle[k] / DEG:.1f}° at t = {t[k]:.2f} s is outside "
+                f"[{lo / DEG:.0f}°, {hi / DEG:.0f}°]"
+            )
+        if fast[leg, j]:
+            k = int(np.argmax(np.abs(qd[:, leg, j])))
+            out.append(
+                f"leg {leg + 1}: {name} turns at {qd[k, leg, j]:+.1f} rad/s at t = {t[k]:.2f} s, beyond "
+                f"the ±{robot.joint_speed_limit:g} rad/s speed limit"
+            )
     return out

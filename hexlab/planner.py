@@ -815,8 +815,8 @@ def _joint_range_warnings(robot: Robot, q: FloatArray, qd: FloatArray, t: FloatA
     """Warnings where a joint leaves its range or speed limit (:data:`hexlab.robot.JOINT_RANGES_DEG`)."""
     out = []
     limits = robot.joint_limits()
-    outside = ((q < limits[..., 0] - 1e-9) | (q > limits[..., 1] + 1e-9)).any(axis=0)  # (6, 3)
-    fast = (np.abs(qd) > robot.joint_speed_limit).any(axis=0)
+    outside = np.any((q < limits[..., 0] - 1e-9) | (q > limits[..., 1] + 1e-9), axis=0)  # (6, 3)
+    fast = np.asarray(np.any(np.abs(qd) > robot.joint_speed_limit, axis=0))
     for leg, j in zip(*np.nonzero(outside | fast)):  # only the joints that break a limit, in order
         name = JOINT_NAMES[j]
         lo, hi = limits[leg, j]

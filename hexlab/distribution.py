@@ -28,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, overload
 
 import daqp
 import numpy as np
@@ -103,6 +103,53 @@ class FootConstraints:
         if self.slip_rows is None:
             return np.zeros(len(legs), dtype=bool)
         return np.asarray(np.isfinite(self.slip_rows[legs]).all(axis=(1, 2)))
+
+
+@dataclass(frozen=True)
+class FootRun(Sequence[FootConstraints]):
+    """The :class:`FootConstraints` of every step of a run with one μ and friction model, held
+    as arrays with a leading time axis: ``basis`` (n, 6, 3, 3) and ``slip_rows`` (n, 6, 2, 3) or
+    None. As a sequence, item k is step k's :class:`FootConstraints` (views)."""
+
+    basis: FloatArray
+    mu: float
+    model: Model = "pyramid4"
+    slip_rows: FloatArray | None = None
+
+    @classmethod
+    def of(cls, feet: Sequence[FootConstraints]) -> FootRun | None:
+        """The run of ``feet`` (itself if it is one), or None if their μ or model differ.
+
+        Args:
+            feet: the steps' contact data, in order.
+
+        Returns:
+            A :class:`FootRun` holding them, or None.
+        """
+        if isinstance(feet, FootRun):
+            return feet
+        if len({(f.mu, f.model) for f in feet}) != 1:
+            return None
+        slips = [f.slip_rows for f in feet]
+        if any(s is None for s in slips) and not all(s is None for s in slips):
+            return None
+        slip = None if slips[0] is None else np.array(slips)
+        return cls(np.array([f.basis for f in feet]), feet[0].mu, feet[0].model, slip)
+
+    def __len__(self) -> int:
+        return len(self.basis)
+
+    @overload
+    def __getitem__(self, k: int) -> FootConstraints: ...
+
+    @overload
+    def __getitem__(self, k: slice | list[int]) -> FootRun: ...
+
+    def __getitem__(self, k: int | slice | list[int]) -> FootConstraints | FootRun:
+        slip = None if self.slip_rows is None else self.slip_rows[k]
+        if isinstance(k, int):
+            return FootConstraints(self.basis[k], self.mu, self.model, slip)
+        return FootRun(self.basis[k], self.mu, self.model, slip)
 
 
 @dataclass(frozen=True)
@@ -321,7 +368,7 @@ class _Batch:
         self,
         run: AffineRun,
         members: list[int],
-        feet: Sequence[FootConstraints],
+        feet: FootRun,
         stance: NDArray[np.bool_],
         limit: float,
     ) -> None:
@@ -335,15 +382,14 @@ class _Batch:
         self.v = run.V[at].reshape(m, n)
         self.A = run.A_base[at].transpose(0, 2, 1, 3).reshape(m, 6, n)
         self.b = run.b_base[members]
-        basis = np.stack([f.basis for f in feet])[:, legs]  # (m, k, 3, 3), columns e1, e2, n
+        basis = feet.basis[:, legs]  # (m, k, 3, 3), columns e1, e2, n
         self.normals = _block_diag(basis[:, :, None, :, 2])  # (m, k, n): row i is n_i·F_i
         self.sides = friction_sides(first.model)
         sliding = first.sliding(legs)
         self.static, self.sliding = np.flatnonzero(~sliding), np.flatnonzero(sliding)
         if len(self.sliding):
-            # a sliding foot has slip rows: every step of the batch has them
-            rows = np.stack([f.slip_rows for f in feet if f.slip_rows is not None])[:, legs[self.sliding]]
-            self.slip = _block_rows(rows, self.sliding, k)
+            assert feet.slip_rows is not None  # a sliding foot has slip rows: every step of the batch has them
+            self.slip = _block_rows(feet.slip_rows[:, legs[self.sliding]], self.sliding, k)
         else:
             self.slip = np.zeros((m, 0, n))
         static_basis = basis[:, self.static]
@@ -425,14 +471,24 @@ def _batches(
 ) -> list[tuple[_Batch, list[int]]]:
     """The steps of a run grouped by stance (stance legs, sliding feet, friction model and μ):
     one :class:`_Batch` per group, with the indices of its steps in the run, in time order."""
-    run = AffineRun.of(affines)
+    run, foot_run = AffineRun.of(affines), FootRun.of(feet)
     groups: dict[tuple[int, bytes, str, float], list[int]] = {}
     codes = (np.asarray(stances, dtype=np.int64) << np.arange(6)).sum(axis=1).tolist()  # the stance legs as bits
-    for k, (code, f) in enumerate(zip(codes, feet)):
-        sliding = b"" if f.slip_rows is None else f.sliding(np.flatnonzero(stances[k])).tobytes()
-        groups.setdefault((code, sliding, f.model, f.mu), []).append(k)
+    if foot_run is not None and foot_run.slip_rows is None:  # one μ and model, no slip: the stance decides
+        for k, code in enumerate(codes):
+            groups.setdefault((code, b"", foot_run.model, foot_run.mu), []).append(k)
+    else:
+        for k, (code, f) in enumerate(zip(codes, feet)):
+            sliding = b"" if f.slip_rows is None else f.sliding(np.flatnonzero(stances[k])).tobytes()
+            groups.setdefault((code, sliding, f.model, f.mu), []).append(k)
+
+    def group(members: list[int]) -> FootRun:
+        of = foot_run[members] if foot_run is not None else FootRun.of([feet[k] for k in members])
+        assert of is not None  # a group's steps share μ, model and the presence of slip rows
+        return of
+
     return [
-        (_Batch(run, members, [feet[k] for k in members], stances[members[0]], torque_limit), members)
+        (_Batch(run, members, group(members), stances[members[0]], torque_limit), members)
         for members in groups.values()
     ]
 

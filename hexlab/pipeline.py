@@ -27,7 +27,14 @@ from hexlab.contact import (
     terrain_basis,
     touchdown_impact,
 )
-from hexlab.distribution import MU_TOLERANCE, TOLERANCE, FootConstraints, Violation, distribute_run, required_mu
+from hexlab.distribution import (
+    MU_TOLERANCE,
+    TOLERANCE,
+    FootRun,
+    Violation,
+    distribute_run,
+    required_mu,
+)
 from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.energy import electrical_power, summarise_power, total_power
 from hexlab.frames import matrix_to_quaternion
@@ -168,7 +175,10 @@ def dynamics_series(
     gammas, normals_g, delta, s_hat = foot_geometry(motion, params)
 
     if scenario.dynamics.friction_frame == "terrain":
-        basis = world @ terrain_basis(normals_g)
+        if np.all(normals_g == normals_g[:1, :1]):  # one plane under every foot: one frame
+            basis = np.broadcast_to(world @ terrain_basis(normals_g[0, 0]), (n, 6, 3, 3))
+        else:
+            basis = world @ terrain_basis(normals_g)
     else:
         basis = np.broadcast_to(terrain_basis(np.array([0.0, 0.0, 1.0])), (n, 6, 3, 3))
     slip_rows = _slip_rows(motion, params, normals_g, world)
@@ -201,12 +211,7 @@ def dynamics_series(
     binding: list[str] = []
     violations: list[list[Violation]] = []
     zmp_outside = margins["zmp_margin_m"] < 0.0
-    feet_of = [
-        FootConstraints(
-            basis=basis[k], mu=terrain.mu, model=model, slip_rows=None if slip_rows is None else slip_rows[k]
-        )
-        for k in range(n)
-    ]
+    feet_of = FootRun(basis=basis, mu=terrain.mu, model=model, slip_rows=slip_rows)
     dists = distribute_run(
         steps, motion.contact, feet_of, limit, solver=solver, zmp_outside=zmp_outside, progress=progress
     )
@@ -424,7 +429,7 @@ def _steps(count: int) -> str:
 def _cone_mu_max(
     steps: Sequence[AffineTorques],
     contact: NDArray[np.bool_],
-    feet: list[FootConstraints],
+    feet: FootRun,
     limit: float,
     holding: list[FloatArray | None],
     solver: str,
@@ -433,7 +438,7 @@ def _cone_mu_max(
     its μ* are cone-feasible at their cone ratio, an upper bound of the step's cone μ*; steps
     are solved as cone programs in the order of that bound, until it falls below the best."""
     held = np.array([np.zeros((6, 3)) if f is None else f for f in holding])  # None: a tipping step, none here
-    normals = np.array([f.basis[:, :, 2] for f in feet])
+    normals = feet.basis[..., 2]
     ratios = required_friction(np.where(contact[..., None], held, 0.0), np.where(contact[..., None], normals, 1.0))
     bounds = np.where(contact, ratios, 0.0).max(axis=1)
     best = 0.0

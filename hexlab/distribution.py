@@ -653,13 +653,13 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         program.upper[steps, free - 1] = lam[active] + 1.0
         going = []
         for j, i in zip(active.tolist(), steps.tolist()):
-            answer = lp.solve(i)
-            if answer is None:
+            x = lp.solve_x(i)
+            if x is None:
                 continue  # no forces meet the other rows: μ* is nan
-            if answer.x[n] >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
+            if x[n] >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
                 mu[j], found[j] = lam[j], True
                 continue
-            previous[j] = answer.x[:n]
+            previous[j] = x[:n]
             going.append(j)
         active = np.array(going, dtype=np.intp)
         if len(active):
@@ -1017,6 +1017,19 @@ class _DaqpBatch:
         exitflag, problem = self.qp.solve(i), self.problem
         if exitflag >= 1:  # solved: the common case, without the fallback's arguments
             return _Solved(self.qp.x[i], self.qp.lam[i, problem.equalities :], _NO_CONES)
+        return self._fallback(i, exitflag)
+
+    def solve_x(self, i: int) -> FloatArray | None:
+        """The primal solution alone of problem ``i`` (a view, as :meth:`solve`'s)."""
+        exitflag = self.qp.solve(i)
+        if exitflag >= 1:
+            return self.qp.x[i]
+        answer = self._fallback(i, exitflag)
+        return None if answer is None else answer.x
+
+    def _fallback(self, i: int, exitflag: int) -> _Solved | None:
+        """:func:`_daqp_answer` of problem ``i``: None if infeasible, else Clarabel's answer."""
+        problem = self.problem
         P, q = (self.P[i] if self.P.ndim == 3 else self.P), (self.q[i] if self.q.ndim == 2 else self.q)
         return _daqp_answer(
             exitflag, self.qp.x[i], self.qp.lam[i], P, q, problem.matrix[i], problem.upper[i], problem.equalities

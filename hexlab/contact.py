@@ -276,17 +276,24 @@ def _segment_moments(a: FloatArray, d: float) -> tuple[FloatArray, FloatArray]:
     m1, m2 = np.array(m1_closed), np.array(m2_closed)  # the series only where it is used
     a_thin, q_thin = np.broadcast_to(a, thin.shape)[thin], q[thin]
     scale = 2.0 * a_thin**2.5 * np.sqrt(d - a_thin)
-    m1[thin] = scale * _binomial_beta_series(q_thin, 1)
-    m2[thin] = scale * a_thin * _binomial_beta_series(q_thin, 2)
+    series = _binomial_beta_series(q_thin)
+    m1[thin] = scale * series[0]
+    m2[thin] = scale * a_thin * series[1]
     return m1, m2
 
 
-def _binomial_beta_series(q: FloatArray, k: int) -> FloatArray:
-    """``∫_0^1 t^k (1-t)^{1/2} (1+q t)^{1/2} dt = Σ_n C(1/2, n) q^n B(k+n+1, 3/2)``, ``|q| < 1``."""
-    term = np.full_like(q, _BETA_K[k])
+def _binomial_beta_series(q: FloatArray) -> FloatArray:
+    """``∫_0^1 t^k (1-t)^{1/2} (1+q t)^{1/2} dt = Σ_n C(1/2, n) q^n B(k+n+1, 3/2)``, ``|q| < 1``,
+    for k = 1 and k = 2 at once: shape ``(2, *q.shape)``."""
+    k = np.array([1.0, 2.0]).reshape((2,) + (1,) * q.ndim)
+    term = np.broadcast_to(np.array([_BETA_K[1], _BETA_K[2]]).reshape(k.shape), (2, *q.shape))
     total = term.copy()
     for n in range(_SERIES_TERMS - 1):
         term = term * q * (0.5 - n) / (n + 1) * (k + n + 1) / (k + n + 2.5)
+        # the terms shrink by more than q each: once all are below half a unit in the last place of
+        # their sums, adding them and every later one leaves the sums as they are
+        if n % 4 == 3 and np.all(np.abs(term) < np.abs(total) * 2.0**-54):
+            break
         total = total + term
     return total
 

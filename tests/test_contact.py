@@ -485,3 +485,17 @@ def test_slip_friction_rows() -> None:
     np.testing.assert_allclose(slip_friction_rows(-mu_v, normal, slip)[0], a_eq)
     rows, zeros = slip_friction_rows([0.1, 0.2], [Z, normal], [slip, slip])
     assert rows.shape == (2, 2, 3) and zeros.shape == (2, 2)
+
+
+def test_the_thin_segment_series_stops_only_where_its_sums_no_longer_change() -> None:
+    from hexlab.contact import _BETA_K, _SERIES_Q, _SERIES_TERMS, _binomial_beta_series
+
+    q = np.concatenate([np.linspace(0.0, _SERIES_Q, 400), np.geomspace(1e-12, _SERIES_Q, 400)])
+    got = _binomial_beta_series(q)
+    for row, k in enumerate((1, 2)):  # every term of the series, as before the early stop
+        term = np.full_like(q, _BETA_K[k])
+        total = term.copy()
+        for n in range(_SERIES_TERMS - 1):
+            term = term * q * (0.5 - n) / (n + 1) * (k + n + 1) / (k + n + 2.5)
+            total = total + term
+        assert np.array_equal(got[row], total)

@@ -201,27 +201,20 @@ def dynamics_series(
     zmp_xy = required_zmp(com, steps.centroidal_rate, robot.mass, ground)
     margins = margins_over_time(com, motion.feet, motion.contact, robot.mass, linear, angular_o, zmp_xy, g=GRAVITY)
 
-    forces = np.zeros((n, 6, 3))
-    torques = np.zeros((n, 6, 3))
-    feasible = np.ones(n, dtype=bool)
-    tipping = np.zeros(n, dtype=bool)
-    residual = np.zeros((n, 6))
-    mu_required = np.zeros(n)
-    holding: list[FloatArray | None] = []
-    binding: list[str] = []
-    violations: list[list[Violation]] = []
     zmp_outside = margins["zmp_margin_m"] < 0.0
     feet_of = FootRun(basis=basis, mu=terrain.mu, model=model, slip_rows=slip_rows)
     dists = distribute_run(
         steps, motion.contact, feet_of, limit, solver=solver, zmp_outside=zmp_outside, progress=progress
     )
-    for k, dist in enumerate(dists):
-        forces[k], torques[k] = dist.forces, dist.torques
-        feasible[k], tipping[k], residual[k] = dist.feasible, dist.tipping, dist.residual
-        violations.append(dist.violations)
-        mu_required[k] = dist.friction.mu
-        holding.append(dist.friction.forces)
-        binding.append(", ".join(dist.binding))
+    forces = np.array([d.forces for d in dists]).reshape(n, 6, 3)
+    torques = np.array([d.torques for d in dists]).reshape(n, 6, 3)
+    feasible = np.array([d.feasible for d in dists], dtype=bool).reshape(n)
+    tipping = np.array([d.tipping for d in dists], dtype=bool).reshape(n)
+    residual = np.array([d.residual for d in dists]).reshape(n, 6)
+    mu_required = np.array([d.friction.mu for d in dists], dtype=float).reshape(n)
+    holding: list[FloatArray | None] = [d.friction.forces for d in dists]
+    binding = [", ".join(d.binding) for d in dists]
+    violations = [d.violations for d in dists]
     problems = _Problems(motion.t, limit)
     swing_over = (np.abs(torques) > limit + TOLERANCE) & ~motion.contact[:, :, None]  # a swing leg's torque
     feasible &= ~swing_over.any(axis=(1, 2))

@@ -272,9 +272,9 @@ def chain_com(robot: Robot, chain: LegChain) -> FloatArray:
     Returns:
         C_m from P0 in L0 (m), shape ``(..., 3)``.
     """
-    links = link_coms(robot, chain)
-    total = robot.body_mass * robot.body_com + np.einsum("...ljc,j->...c", links, robot.link_masses)
-    return total / robot.mass
+    links = link_coms(robot, chain)  # (..., 6 legs, 3 links, 3)
+    weighted = np.matmul(np.tile(robot.link_masses, 6), links.reshape(*links.shape[:-3], 18, 3))
+    return (robot.body_mass * robot.body_com + weighted) / robot.mass
 
 
 # ---- internals -------------------------------------------------------------------------------

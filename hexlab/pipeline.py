@@ -138,7 +138,7 @@ def foot_geometry(motion: MotionPlan, params: ContactParams) -> tuple[FloatArray
     world = motion.terrain.orientation
     chain = motion.legs
     tibia_body = chain.points[:, :, 3] - chain.points[:, :, 2]
-    tibia_g = np.einsum("nik,nlk->nli", world.T @ motion.base_rotation, tibia_body)  # A^{GG0}·A^{G0L0}·t
+    tibia_g = np.matmul(tibia_body, np.swapaxes(world.T @ motion.base_rotation, -1, -2))  # A^{GG0}·A^{G0L0}·t
     feet_g = motion.feet @ world
     normals_g = motion.terrain.normal(feet_g[..., 0], feet_g[..., 1])
     delta, s_hat = pad_tilt(tibia_g, normals_g)

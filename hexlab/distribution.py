@@ -408,7 +408,8 @@ class _Batch:
             self.labels = self._labels()
             return
         directions, self.kappa = friction_face_directions(self.sides)
-        faces = np.einsum("fj,msij->msfi", directions, static_basis[..., :2])  # (m, s, sides, 3)
+        e1, e2 = static_basis[..., None, :, 0], static_basis[..., None, :, 1]  # (m, s, 1, 3)
+        faces = directions[:, 0, None] * e1 + directions[:, 1, None] * e2  # (m, s, sides, 3)
         self.face_rows = _block_rows(faces, self.static, k)
         self.n_face_rows = np.repeat(n_rows, self.sides, axis=1)
         self.load_rows = np.concatenate([n_rows, self.face_rows], axis=1)  # (m, s + s·sides, n)
@@ -475,8 +476,9 @@ def _batches(
     groups: dict[tuple[int, bytes, str, float], list[int]] = {}
     codes = (np.asarray(stances, dtype=np.int64) << np.arange(6)).sum(axis=1).tolist()  # the stance legs as bits
     if foot_run is not None and foot_run.slip_rows is None:  # one μ and model, no slip: the stance decides
-        for k, code in enumerate(codes):
-            groups.setdefault((code, b"", foot_run.model, foot_run.mu), []).append(k)
+        stance_codes, first, which = np.unique(codes, return_index=True, return_inverse=True)
+        for g in np.argsort(first).tolist():  # in the order the stances first occur
+            groups[(int(stance_codes[g]), b"", foot_run.model, foot_run.mu)] = np.flatnonzero(which == g).tolist()
     else:
         for k, (code, f) in enumerate(zip(codes, feet)):
             sliding = b"" if f.slip_rows is None else f.sliding(np.flatnonzero(stances[k])).tobytes()

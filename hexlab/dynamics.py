@@ -77,7 +77,8 @@ class InverseDynamics:
         self.model = robot_model.model
         self.data = self.model.createData()
         self.joint_rows = robot_model.v_index  # (6, 3)
-        self._legs = np.arange(6)[:, None]
+        # the columns of each foot's Jacobian that can be nonzero: the base's and its own leg's joints
+        self._own_columns = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)
 
     def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
         """The affine torque map τ = V + U·F and the base balance of one time step.
@@ -122,10 +123,14 @@ class InverseDynamics:
                 jacobians[k, i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
             pin.computeCentroidalMomentumTimeVariation(model, data, q[k], v[k], a[k])
             com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
-        maps = force_to_generalized(jacobians, gammas)  # (n, 6, nv, 3)
+        # each foot's map onto the base and its own leg's joints: the other columns of its Jacobian are zero
+        own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6 feet, 9)
+        maps = force_to_generalized(
+            np.take_along_axis(jacobians, own[None, :, None, :], axis=3), gammas
+        )  # (n, 6, 9, 3)
         return AffineRun(
             V=rnea[:, self.joint_rows],
-            U=-maps[:, self._legs, self.joint_rows],
+            U=-maps[:, :, 6:],
             A_base=maps[:, :, :6],
             b_base=rnea[:, :6],
             com=com,

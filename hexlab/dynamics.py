@@ -116,13 +116,14 @@ class InverseDynamics:
         rnea = np.empty((n, model.nv))
         jacobians = np.empty((n, len(frames), 6, model.nv))
         com, centroidal, rate = np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6))
-        for k in range(n):
-            rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
-            pin.computeJointJacobians(model, data, q[k])  # a frame's Jacobian takes its joint's placement
+        for k in range(n):  # one kinematic pass serves the Jacobians and the centroidal momenta
+            pin.forwardKinematics(model, data, q[k], v[k], a[k])
+            pin.computeJointJacobians(model, data)  # a frame's Jacobian takes its joint's placement
             for i, frame in enumerate(frames):
                 jacobians[k, i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            pin.computeCentroidalMomentumTimeVariation(model, data, q[k], v[k], a[k])
+            pin.computeCentroidalMomentumTimeVariation(model, data)
             com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
+            rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
         # each foot's map onto the base and its own leg's joints: the other columns of its Jacobian are zero
         own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6 feet, 9)
         maps = force_to_generalized(

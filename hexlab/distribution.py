@@ -594,27 +594,28 @@ def _distribute_feasible(
     to ``done(k, distribution)``; returns the members left for the staged path (no solution)."""
     legs, n, stated = batch.legs, batch.n, batch.stated
     assert stated is not None
-    solved: list[tuple[int, int, _Solved]] = []
-    staged: set[int] = set()
     qp = _DaqpBatch(batch.P, batch.q, stated)
-    for i, k in enumerate(members):
-        answer = qp.solve(i)
+    flags = np.array([qp.qp.solve(i) for i in range(len(members))])
+    x, z = qp.qp.x[:, :n], qp.qp.lam[:, stated.equalities :]
+    for i in np.flatnonzero((flags < 1) & (flags != DAQP_INFEASIBLE)).tolist():  # daqp failed: Clarabel decides
+        answer = qp.fallback(i, int(flags[i]))
         if answer is None:
-            staged.add(k)
+            flags[i] = DAQP_INFEASIBLE
         else:
-            solved.append((i, k, answer))
-    if not solved:
+            flags[i], x[i], z[i] = 1, answer.x[:n], answer.z
+    staged = {members[i] for i in np.flatnonzero(flags < 1).tolist()}
+    rows = np.flatnonzero(flags >= 1)
+    if not len(rows):
         return staged
-    rows = np.array([i for i, _, _ in solved])
-    x = np.stack([answer.x[:n] for _, _, answer in solved])
+    solved = [(i, members[i]) for i in rows.tolist()]
+    x, binds = x[rows], np.abs(z[rows]) > DUAL_TOLERANCE
     forces = np.zeros((len(solved), 6, 3))
     forces[:, legs] = x.reshape(len(solved), -1, 3)
-    at = [k for _, k, _ in solved]
+    at = [k for _, k in solved]
     torques = run.V[at] + np.einsum("mlij,mlj->mli", run.U[at], forces)
     needs = _required_all(batch, rows, x, forces)
-    binds = np.abs(np.stack([answer.z for _, _, answer in solved])) > DUAL_TOLERANCE
     names: dict[bytes, tuple[str, ...]] = {}  # the binding rows' names, once per pattern of rows
-    for j, (_, k, _) in enumerate(solved):
+    for j, (_, k) in enumerate(solved):
         key = binds[j].tobytes()
         if key not in names:
             names[key] = tuple(dict.fromkeys(batch.labels[r] for r in np.flatnonzero(binds[j]).tolist()))
@@ -1001,36 +1002,28 @@ def _daqp_answer(
     return _Solved(np.asarray(x), np.asarray(lam)[equalities:], np.zeros(0))
 
 
-_NO_CONES = np.zeros(0)
-_NO_CONES.flags.writeable = False
-
-
 class _DaqpBatch:
     """:func:`_daqp` on the problems of a batch, one shape (``P``, ``q`` per problem on a
-    leading axis or shared), solved by :class:`hexlab.daqp_direct.Batch`; the rows are read at
-    each :meth:`solve`, so rows rewritten between solves are those solved."""
+    leading axis or shared), solved by :class:`hexlab.daqp_direct.Batch` (``qp``: its answers in
+    ``qp.x`` and ``qp.lam``); the rows are read at each solve, so rows rewritten between solves
+    are those solved."""
 
     def __init__(self, P: FloatArray, q: FloatArray, problem: _DaqpProblem, eps_prox: float | None = None) -> None:
         self.P, self.q, self.problem = P, q, problem
         self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, eps_prox)
 
-    def solve(self, i: int) -> _Solved | None:
-        """Problem ``i`` (its x and duals are views, overwritten by its next solve)."""
-        exitflag, problem = self.qp.solve(i), self.problem
-        if exitflag >= 1:  # solved: the common case, without the fallback's arguments
-            return _Solved(self.qp.x[i], self.qp.lam[i, problem.equalities :], _NO_CONES)
-        return self._fallback(i, exitflag)
-
     def solve_x(self, i: int) -> FloatArray | None:
-        """The primal solution alone of problem ``i`` (a view, as :meth:`solve`'s)."""
+        """The primal solution of problem ``i`` (a view, overwritten by its next solve), None if
+        it is infeasible."""
         exitflag = self.qp.solve(i)
         if exitflag >= 1:
             return self.qp.x[i]
-        answer = self._fallback(i, exitflag)
+        answer = self.fallback(i, exitflag)
         return None if answer is None else answer.x
 
-    def _fallback(self, i: int, exitflag: int) -> _Solved | None:
-        """:func:`_daqp_answer` of problem ``i``: None if infeasible, else Clarabel's answer."""
+    def fallback(self, i: int, exitflag: int) -> _Solved | None:
+        """:func:`_daqp_answer` of problem ``i`` after daqp's ``exitflag``: None if infeasible,
+        Clarabel's answer if daqp failed, else daqp's."""
         problem = self.problem
         P, q = (self.P[i] if self.P.ndim == 3 else self.P), (self.q[i] if self.q.ndim == 2 else self.q)
         return _daqp_answer(

@@ -112,3 +112,32 @@ def test_the_batched_distribution_of_a_run_equals_the_step_by_step_one(preset: s
         assert got.friction.mu == one.friction.mu or (np.isnan(got.friction.mu) and np.isnan(one.friction.mu))
         if one.friction.forces is not None:
             assert got.friction.forces is not None and np.array_equal(got.friction.forces, one.friction.forces)
+
+
+def test_where_daqp_fails_without_proof_clarabel_decides(monkeypatch: pytest.MonkeyPatch) -> None:
+    scenario = presets.load("tripod-flat")
+    motion = plan(scenario)
+    rm = robot_model(motion.robot)
+    q, v, a = pinocchio_states(rm, motion)
+    gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
+    feet = [FootConstraints(terrain_basis(normals[k]), mu=motion.terrain.mu) for k in range(len(motion.t))]
+    steps = InverseDynamics(rm).steps(q, v, a, gammas)
+    limit = motion.robot.torque_limit
+    expected = distribute_run(steps, motion.contact, feet, limit)
+    solve = daqp_direct.Batch.solve
+    failed: list[int] = []
+
+    def failing(self: daqp_direct.Batch, i: int) -> int:
+        exitflag = solve(self, i)
+        if i % 7 == 0 and exitflag >= 1:  # every seventh problem: a failure that proves nothing
+            failed.append(i)
+            return -6
+        return exitflag
+
+    monkeypatch.setattr(daqp_direct.Batch, "solve", failing)
+    got = distribute_run(steps, motion.contact, feet, limit)
+    assert len(failed) > 50
+    for one, other in zip(got, expected):
+        assert one.feasible == other.feasible
+        np.testing.assert_allclose(one.forces, other.forces, atol=1e-4)
+        assert one.friction.mu == pytest.approx(other.friction.mu, abs=1e-5)

@@ -682,7 +682,7 @@ def _foot_path(
     t: FloatArray,
     supports: list[_Support],
     paths: list[_Swing],
-    swung: list[tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, bool]],
+    swung: list[tuple[slice, FloatArray, FloatArray, FloatArray, bool]],
     leg: int,
     warnings: list[str],
 ) -> _FootPath:
@@ -732,7 +732,7 @@ def _slip_profile(
 def _fill_support(
     out: _FootPath, t: FloatArray, hold: FloatArray, start: float, end: float, speed: float, angle: float, frac: float
 ) -> None:
-    sel = (t >= start - 1e-12) & (t <= end + 1e-12)
+    sel = slice(np.searchsorted(t, start - 1e-12, "left"), np.searchsorted(t, end + 1e-12, "right"))  # t is sorted
     disp, vel, acc = _slip_profile(start, end, speed, frac, angle, t[sel])
     out.p[sel], out.v[sel], out.a[sel], out.slip[sel] = hold + disp, vel, acc, vel
 
@@ -742,7 +742,7 @@ def _swing_paths(
     terrain: Terrain | None,
     paths: list[_Swing],
     kappa: float,
-) -> list[tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, bool]]:
+) -> list[tuple[slice, FloatArray, FloatArray, FloatArray, bool]]:
     """The swing paths (book App. A.4) of all legs, evaluated at once: per swing (lift point,
     landing, lift-off and touchdown times, apex height) the samples of ``t`` it covers, its
     position, velocity and acceleration there (G) and whether it had to lift before moving.
@@ -769,8 +769,9 @@ def _swing_paths(
         below = pos[:, 2] < terrain.height(pos[:, 0], pos[:, 1]) - 1e-9
         lifted = np.asarray(below.reshape(len(paths), probes).any(axis=1))
     m0, m1 = np.where(lifted, ta, t0), np.where(lifted, tb, t1)
-    sels = [(t > a) & (t < b) for a, b in zip(t0.tolist(), t1.tolist())]
-    counts = [int(s.sum()) for s in sels]
+    first, stop = np.searchsorted(t, t0, "right").tolist(), np.searchsorted(t, t1, "left").tolist()  # t0 < t < t1
+    sels = [slice(a, max(a, b)) for a, b in zip(first, stop)]
+    counts = [s.stop - s.start for s in sels]
     w = np.repeat(np.arange(len(paths)), counts)
     times = np.concatenate([t[s] for s in sels])
     pos, vel, acc = _swing_path(lift[w], land[w], t0[w], t1[w], ta[w], tb[w], apex[w], times, m0[w], m1[w])

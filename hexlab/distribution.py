@@ -551,17 +551,20 @@ def distribute_run(
     zmp_outside: NDArray[np.bool_] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[Distribution]:
-    """:func:`distribute` of every step of a run: the same answers, with the rows of all steps
-    of one stance built at once.
+    """:func:`distribute` of every step of a run: the same answers, bit for bit, with the rows of
+    all steps of one stance built at once and, with daqp on a pyramid, their stated QPs and μ*
+    programs solved together through daqp's C function (:mod:`hexlab.daqp_direct`).
 
     Args:
-        affines: each step's torque map and base balance.
+        affines: each step's torque map and base balance (an :class:`~hexlab.dynamics.AffineRun`
+            is used as it is; other sequences are stacked into one).
         stances: (n, 6) which feet are in support at each step.
-        feet: each step's contact data.
+        feet: each step's contact data (a :class:`FootRun` is indexed as it is).
         torque_limit: τ_max (N·m).
         solver: as :func:`distribute`.
         zmp_outside: (n,) per step, as :func:`distribute` (default all False).
-        progress: called as ``progress(done, total)`` after each step.
+        progress: called as ``progress(done, total)`` each time a step is done (they are done
+            stance by stance, not in time order).
 
     Returns:
         The :class:`Distribution` of each step, in order.

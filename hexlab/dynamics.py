@@ -15,7 +15,7 @@ RNEA through their planned q̇, q̈. τ is the torque the actuator applies to th
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import overload
 
 import numpy as np
@@ -167,8 +167,7 @@ class AffineRun(Sequence[AffineTorques]):
         """
         if isinstance(steps, AffineRun):
             return steps
-        fields = ("V", "U", "A_base", "b_base", "com", "centroidal", "centroidal_rate")
-        return cls(**{name: np.array([getattr(s, name) for s in steps]) for name in fields})
+        return cls(**{f.name: np.array([getattr(s, f.name) for s in steps]) for f in fields(cls)})
 
     def __len__(self) -> int:
         return len(self.V)
@@ -181,12 +180,4 @@ class AffineRun(Sequence[AffineTorques]):
 
     def __getitem__(self, k: int | slice) -> AffineTorques | AffineRun:
         kind = AffineRun if isinstance(k, slice) else AffineTorques
-        return kind(
-            V=self.V[k],
-            U=self.U[k],
-            A_base=self.A_base[k],
-            b_base=self.b_base[k],
-            com=self.com[k],
-            centroidal=self.centroidal[k],
-            centroidal_rate=self.centroidal_rate[k],
-        )
+        return kind(**{f.name: getattr(self, f.name)[k] for f in fields(self)})

@@ -11,8 +11,8 @@ import pytest
 
 from hexlab import daqp_direct, presets
 from hexlab.contact import terrain_basis
-from hexlab.distribution import FootConstraints, distribute, distribute_run
-from hexlab.dynamics import InverseDynamics
+from hexlab.distribution import FootConstraints, FootRun, distribute, distribute_run
+from hexlab.dynamics import AffineRun, InverseDynamics
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
 from hexlab.planner import plan
 
@@ -141,3 +141,24 @@ def test_where_daqp_fails_without_proof_clarabel_decides(monkeypatch: pytest.Mon
         assert one.feasible == other.feasible
         np.testing.assert_allclose(one.forces, other.forces, atol=1e-4)
         assert one.friction.mu == pytest.approx(other.friction.mu, abs=1e-5)
+
+
+def test_runs_of_steps_are_sequences_of_their_steps() -> None:
+    scenario = presets.load("bank-crab")
+    motion = plan(scenario)
+    rm = robot_model(motion.robot)
+    q, v, a = pinocchio_states(rm, motion)
+    gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
+    run = InverseDynamics(rm).steps(q, v, a, gammas)
+    listed = [run[k] for k in range(len(run))]
+    again = AffineRun.of(listed)
+    assert len(again) == len(run) and np.array_equal(again.U, run.U) and np.array_equal(again.b_base, run.b_base)
+    assert np.array_equal(run[3:5].V, run.V[3:5]) and run[4].A_base.shape == (6, 6, 3)
+    feet = [FootConstraints(terrain_basis(normals[k]), mu=0.5, model="pyramid8") for k in range(len(run))]
+    feet_run = FootRun.of(feet)
+    assert feet_run is not None and feet_run.model == "pyramid8" and np.array_equal(feet_run[7].basis, feet[7].basis)
+    assert FootRun.of(feet[:2] + [FootConstraints(feet[2].basis, mu=0.4)]) is None  # two μ: no one run
+    limit = motion.robot.torque_limit
+    from_lists = distribute_run(listed, motion.contact, feet, limit)
+    from_runs = distribute_run(run, motion.contact, feet_run, limit)
+    assert all(np.array_equal(x.forces, y.forces) and x.binding == y.binding for x, y in zip(from_lists, from_runs))

@@ -5,7 +5,8 @@ in the background when a control changes and hands the result to callbacks:
 
 1. a *preview* (the motion plan alone, tens of milliseconds) so the new motion shows at once, then
 2. the *full* run of :func:`hexlab.simulate.simulate` on that same plan (with dynamics unless
-   the lab was started with ``dynamics=False``) for the summary, plots and forces. A full run
+   the lab was started with ``dynamics=False``) for the summary, plots and forces. It starts as
+   soon as the plan is made, while the preview is being delivered, and is delivered after it. A full run
    that takes longer than :data:`PROGRESS_DELAY_S` reports how far it is (``on_progress``, a
    :class:`RunProgress` at most every :data:`PROGRESS_INTERVAL_S`), from the pipeline's per-step
    callback.

@@ -77,8 +77,11 @@ class InverseDynamics:
         self.model = robot_model.model
         self.data = self.model.createData()
         self.joint_rows = robot_model.v_index  # (6, 3)
-        # the columns of each foot's Jacobian that can be nonzero: the base's and its own leg's joints
-        self._own_columns = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)
+        # the columns of each foot's Jacobian that can be nonzero, the base's and its own leg's joints,
+        # as flat indices into the six Jacobians (6, 6, nv) of a step
+        own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6, 9)
+        foot, row = np.arange(6)[:, None, None], np.arange(6)[None, :, None]
+        self._own_columns = ((foot * 6 + row) * self.model.nv + own[:, None, :]).reshape(-1)
 
     def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
         """The affine torque map τ = V + U·F and the base balance of one time step.
@@ -124,11 +127,8 @@ class InverseDynamics:
             pin.computeCentroidalMomentumTimeVariation(model, data)
             com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
             rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
-        # each foot's map onto the base and its own leg's joints: the other columns of its Jacobian are zero
-        own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6 feet, 9)
-        maps = force_to_generalized(
-            np.take_along_axis(jacobians, own[None, :, None, :], axis=3), gammas
-        )  # (n, 6, 9, 3)
+        own = np.take(jacobians.reshape(n, -1), self._own_columns, axis=1).reshape(n, 6, 6, 9)
+        maps = force_to_generalized(own, gammas)  # (n, 6, 9, 3): onto the base, then the leg's joints
         return AffineRun(
             V=rnea[:, self.joint_rows],
             U=-maps[:, :, 6:],

@@ -657,17 +657,13 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         )
         program.matrix[steps, free:, n] = -np.repeat(scale[active], sides, axis=1)
         program.upper[steps, free - 1] = lam[active] + 1.0
-        going = []
-        for j, i in zip(active.tolist(), steps.tolist()):
-            x = lp.solve_x(i)
-            if x is None:
-                continue  # no forces meet the other rows: μ* is nan
-            if x[n] >= -MU_TOLERANCE:  # no forces do better than λ, which the previous forces reach
-                mu[j], found[j] = lam[j], True
-                continue
-            previous[j] = x[:n]
-            going.append(j)
-        active = np.array(going, dtype=np.intp)
+        x, solvable = lp.solve_all(steps)
+        t = x[:, n]
+        proved = solvable & (t >= -MU_TOLERANCE)  # no forces do better than λ, which the previous forces reach
+        mu[active[proved]], found[active[proved]] = lam[active[proved]], True
+        going = solvable & ~proved  # (where no forces meet the other rows, μ* stays nan)
+        previous[active[going]] = x[going, :n]
+        active = active[going]
         if len(active):
             loads[active] = np.matmul(batch.load_rows[rows[active]], previous[active][..., None])[..., 0]
             lam[active], scale[active] = _ratios_and_scales(batch, rows[active], previous[active], loads[active])
@@ -1015,14 +1011,17 @@ class _DaqpBatch:
         self.P, self.q, self.problem = P, q, problem
         self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, eps_prox)
 
-    def solve_x(self, i: int) -> FloatArray | None:
-        """The primal solution of problem ``i`` (a view, overwritten by its next solve), None if
-        it is infeasible."""
-        exitflag = self.qp.solve(i)
-        if exitflag >= 1:
-            return self.qp.x[i]
-        answer = self.fallback(i, exitflag)
-        return None if answer is None else answer.x
+    def solve_all(self, rows: NDArray[np.intp]) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Problems ``rows``, in order: their primal solutions (len(rows), n) and which have one
+        (False where a problem is infeasible; its row is then meaningless)."""
+        solve = self.qp.solve
+        flags = np.array([solve(i) for i in rows.tolist()], dtype=np.intp)
+        x = self.qp.x[rows]
+        for j in np.flatnonzero(flags < 1).tolist():  # infeasible, or daqp failed: Clarabel decides
+            answer = self.fallback(int(rows[j]), int(flags[j]))
+            if answer is not None:
+                flags[j], x[j] = 1, answer.x
+        return x, flags >= 1
 
     def fallback(self, i: int, exitflag: int) -> _Solved | None:
         """:func:`_daqp_answer` of problem ``i`` after daqp's ``exitflag``: None if infeasible,

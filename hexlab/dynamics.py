@@ -46,14 +46,8 @@ def force_to_generalized(jacobian: FloatArray, gamma: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class AffineTorques:
-    """One time step: τ = V + U·F per leg, and the base balance ``A_base·F = b_base``.
-
-    ``V`` (6, 3) N·m; ``U`` (6, 3, 3) N·m/N (leg i's torques from its own foot force);
-    ``A_base`` (6, 6, 3) the base rows of each foot's K_i; ``b_base`` (6,) = rnea[0:6] (base-local
-    axes, N and N·m). ``centroidal`` is pinocchio's h_G = (m·v_com, k_G) and ``centroidal_rate``
-    its time derivative, world axes about the COM.
-    """
+class _AffineFields:
+    """The fields of :class:`AffineTorques` (one step) and :class:`AffineRun` (a run of them)."""
 
     V: FloatArray
     U: FloatArray
@@ -62,6 +56,17 @@ class AffineTorques:
     com: FloatArray
     centroidal: FloatArray
     centroidal_rate: FloatArray
+
+
+@dataclass(frozen=True)
+class AffineTorques(_AffineFields):
+    """One time step: τ = V + U·F per leg, and the base balance ``A_base·F = b_base``.
+
+    ``V`` (6, 3) N·m; ``U`` (6, 3, 3) N·m/N (leg i's torques from its own foot force);
+    ``A_base`` (6, 6, 3) the base rows of each foot's K_i; ``b_base`` (6,) = rnea[0:6] (base-local
+    axes, N and N·m). ``com`` (3,) the COM in G0 (m); ``centroidal`` is pinocchio's
+    h_G = (m·v_com, k_G) and ``centroidal_rate`` its time derivative, world axes about the COM.
+    """
 
 
 class InverseDynamics:
@@ -141,19 +146,11 @@ class InverseDynamics:
 
 
 @dataclass(frozen=True)
-class AffineRun(Sequence[AffineTorques]):
+class AffineRun(_AffineFields, Sequence[AffineTorques]):
     """The :class:`AffineTorques` of every time step of a run, each field with a leading time axis
     (n, ...): ``V`` (n, 6, 3), ``U`` (n, 6, 3, 3), ``A_base`` (n, 6, 6, 3), ``b_base`` (n, 6),
     ``com`` (n, 3), ``centroidal`` and ``centroidal_rate`` (n, 6), in the units and frames of
     :class:`AffineTorques`. As a sequence, item k is step k's :class:`AffineTorques` (views)."""
-
-    V: FloatArray
-    U: FloatArray
-    A_base: FloatArray
-    b_base: FloatArray
-    com: FloatArray
-    centroidal: FloatArray
-    centroidal_rate: FloatArray
 
     @classmethod
     def of(cls, steps: Sequence[AffineTorques]) -> AffineRun:

@@ -28,7 +28,9 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 LAYOUT_VERSIONS = ("0.9.", "0.10.", "0.11.")
-"""daqp releases whose ``DAQPProblem`` and ``DAQPResult`` structs are the ones declared here."""
+"""daqp releases whose ``DAQPProblem`` and ``DAQPResult`` structs are the ones declared here (read
+from the sources of 0.9.1 and 0.11.0, where they are the same, as is the offset of ``eps_prox``;
+``DAQPSettings`` grew at its end between them, which the settings buffer's size allows for)."""
 _SETTINGS_BYTES = 512
 """Room for daqp's ``DAQPSettings`` (136 bytes in 0.11), filled by ``daqp_default_settings``."""
 _EPS_PROX_OFFSET = 56

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Literal, NamedTuple, overload
 
 import daqp
@@ -299,17 +299,10 @@ class _Step:
                 if big
             ]
             return min(max(0.0, *ratios), MU_CAP), self.kappa * np.maximum(normal, self.load_floor)
-        # the pyramid, in plain floats: a handful of feet, where each numpy call costs more than its work
-        s, sides, kappa = len(self.static), self.sides, self.kappa
-        loads = self._load_rows @ x  # the normals, then the faces
-        rows, f = loads.tolist(), x.tolist()
-        worst = 0.0
-        for j, foot in enumerate(self.static.tolist()):
-            fx, fy, fz = f[3 * foot : 3 * foot + 3]
-            if fx * fx + fy * fy + fz * fz > TOLERANCE * TOLERANCE:
-                f_n, f_t = rows[j], max(rows[s + sides * j : s + sides * (j + 1)]) / kappa
-                worst = max(worst, f_t / f_n if f_n > 0.0 else MU_CAP)
-        return min(worst, MU_CAP), kappa * np.maximum(loads[:s], self.load_floor)
+        ratio, scale = _pyramid_ratios(
+            self.static, self.sides, self.kappa, np.array([self.load_floor]), x[None], (self._load_rows @ x)[None]
+        )
+        return float(ratio[0]), scale[0]
 
     # ---- diagnostics -----------------------------------------------------------------------
     def violations(self, x: FloatArray, mu: float) -> list[Violation]:
@@ -595,19 +588,11 @@ def _distribute_feasible(
     solution, with the μ* iterations of :func:`_required` taken for all of them together (the
     rows of each iteration written for every step still iterating at once). Hands each result
     to ``done(k, distribution)``; returns the members left for the staged path (no solution)."""
-    legs, n, stated = batch.legs, batch.n, batch.stated
+    legs, stated = batch.legs, batch.stated
     assert stated is not None
-    qp = _DaqpBatch(batch.P, batch.q, stated)
-    flags = np.array([qp.qp.solve(i) for i in range(len(members))])
-    x, z = qp.qp.x[:, :n], qp.qp.lam[:, stated.equalities :]
-    for i in np.flatnonzero((flags < 1) & (flags != DAQP_INFEASIBLE)).tolist():  # daqp failed: Clarabel decides
-        answer = qp.fallback(i, int(flags[i]))
-        if answer is None:
-            flags[i] = DAQP_INFEASIBLE
-        else:
-            flags[i], x[i], z[i] = 1, answer.x[:n], answer.z
-    staged = {members[i] for i in np.flatnonzero(flags < 1).tolist()}
-    rows = np.flatnonzero(flags >= 1)
+    x, z, solvable = _DaqpBatch(batch.P, batch.q, stated).solve_all(np.arange(len(members)))
+    staged = {members[i] for i in np.flatnonzero(~solvable).tolist()}
+    rows = np.flatnonzero(solvable)
     if not len(rows):
         return staged
     solved = [(i, members[i]) for i in rows.tolist()]
@@ -643,7 +628,8 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     q[n] = 1.0
     lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, eps_prox=LP_PROX)
     loads = np.matmul(batch.load_rows[rows], start[..., None])[..., 0]
-    lam, scale = _ratios_and_scales(batch, rows, start, loads)
+    ratios = partial(_pyramid_ratios, batch.static, sides, batch.kappa)
+    lam, scale = ratios(batch.load_floor[rows], start, loads)
     previous = start.copy()
     mu = np.full(count, np.nan)
     found = np.zeros(count, dtype=bool)
@@ -657,7 +643,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         )
         program.matrix[steps, free:, n] = -np.repeat(scale[active], sides, axis=1)
         program.upper[steps, free - 1] = lam[active] + 1.0
-        x, solvable = lp.solve_all(steps)
+        x, _, solvable = lp.solve_all(steps)
         t = x[:, n]
         proved = solvable & (t >= -MU_TOLERANCE)  # no forces do better than λ, which the previous forces reach
         mu[active[proved]], found[active[proved]] = lam[active[proved]], True
@@ -666,7 +652,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         active = active[going]
         if len(active):
             loads[active] = np.matmul(batch.load_rows[rows[active]], previous[active][..., None])[..., 0]
-            lam[active], scale[active] = _ratios_and_scales(batch, rows[active], previous[active], loads[active])
+            lam[active], scale[active] = ratios(batch.load_floor[rows[active]], previous[active], loads[active])
     mu[active], found[active] = lam[active], True  # the iterations ran out: the last iterate's ratio
     need_forces = np.zeros((count, 6, 3))
     need_forces[:, batch.legs] = previous.reshape(count, -1, 3)
@@ -676,23 +662,23 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     ]
 
 
-def _ratios_and_scales(
-    batch: _Batch, rows: NDArray[np.intp], x: FloatArray, loads: FloatArray
+def _pyramid_ratios(
+    static: NDArray[np.intp], sides: int, kappa: float, load_floor: FloatArray, x: FloatArray, loads: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """:meth:`_Step.ratio_and_scale` (pyramids) of the batch's steps ``rows`` under forces x
-    (len(rows), n), given their loads ``_load_rows @ x`` (len(rows), s + s·sides): the largest
-    friction ratio of each step and its row scales (len(rows), s)."""
-    s, sides, kappa = len(batch.static), batch.sides, batch.kappa
-    assert sides is not None
+    """:meth:`_Step.ratio_and_scale` in a pyramid of ``sides`` faces, of m steps with the stance
+    feet ``static`` (indices into the stance) under forces x (m, n), given their loads
+    ``_load_rows @ x`` (m, s + s·sides) and least row loads ``load_floor`` (m,) N: the largest
+    friction ratio of each step (m,) and its row scales (m, s) N."""
+    m, s = len(x), len(static)
     normal = loads[:, :s]
-    tangential = loads[:, s:].reshape(len(rows), s, sides).max(axis=2) / kappa
-    feet = x.reshape(len(rows), -1, 3)[:, batch.static]
+    tangential = loads[:, s:].reshape(m, s, sides).max(axis=2) / kappa
+    feet = x.reshape(m, -1, 3)[:, static]
     loaded = (
         feet[..., 0] * feet[..., 0] + feet[..., 1] * feet[..., 1] + feet[..., 2] * feet[..., 2] > TOLERANCE * TOLERANCE
     )
     ratio = np.divide(tangential, normal, out=np.full(normal.shape, MU_CAP), where=normal > 0.0)
     worst = np.where(loaded, ratio, 0.0).max(axis=1, initial=0.0)
-    return np.minimum(worst, MU_CAP), kappa * np.maximum(normal, batch.load_floor[rows][:, None])
+    return np.minimum(worst, MU_CAP), kappa * np.maximum(normal, load_floor[:, None])
 
 
 def _distribute(
@@ -1011,17 +997,18 @@ class _DaqpBatch:
         self.P, self.q, self.problem = P, q, problem
         self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, eps_prox)
 
-    def solve_all(self, rows: NDArray[np.intp]) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Problems ``rows``, in order: their primal solutions (len(rows), n) and which have one
-        (False where a problem is infeasible; its row is then meaningless)."""
+    def solve_all(self, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Problems ``rows``, in order: their primal solutions (len(rows), n), the duals of their
+        inequality rows, and which have a solution (False where a problem is infeasible; its rows
+        of the other two are then meaningless)."""
         solve = self.qp.solve
         flags = np.array([solve(i) for i in rows.tolist()], dtype=np.intp)
-        x = self.qp.x[rows]
+        x, z = self.qp.x[rows], self.qp.lam[rows, self.problem.equalities :]
         for j in np.flatnonzero(flags < 1).tolist():  # infeasible, or daqp failed: Clarabel decides
             answer = self.fallback(int(rows[j]), int(flags[j]))
             if answer is not None:
-                flags[j], x[j] = 1, answer.x
-        return x, flags >= 1
+                flags[j], x[j], z[j] = 1, answer.x, answer.z
+        return x, z, flags >= 1
 
     def fallback(self, i: int, exitflag: int) -> _Solved | None:
         """:func:`_daqp_answer` of problem ``i`` after daqp's ``exitflag``: None if infeasible,

@@ -530,8 +530,8 @@ def margins_over_time(
     for stretches in polygons.values():  # the stretches of one polygon size, all at once
         steps = np.concatenate([k for k, _ in stretches])
         v = np.concatenate([np.broadcast_to(v, (len(k), len(v))) for k, v in stretches])  # (steps, vertices)
-        rows = steps[:, None]
-        pa, pb = f[rows, v], f[rows, np.roll(v, -1, axis=1)]
+        rows, following = steps[:, None], np.roll(v, -1, axis=1)  # each edge's second vertex
+        pa, pb = f[rows, v], f[rows, following]
         d = pb - pa
         e = d / np.linalg.norm(d, axis=-1, keepdims=True)
         w = c[steps, None, :] - pa
@@ -546,7 +546,7 @@ def margins_over_time(
         every = np.arange(len(h))
         out["nesm_m"][steps] = h[every, weakest]
         edge_legs[steps, 0] = v[every, weakest] + 1
-        edge_legs[steps, 1] = np.roll(v, -1, axis=1)[every, weakest] + 1
+        edge_legs[steps, 1] = following[every, weakest] + 1
         if dynamic:
             h_pa = ang[steps, None, :] - _cross(pa, lin[steps, None, :])
             h_l = np.sum(h_pa * e, axis=-1)

@@ -14,7 +14,7 @@ from hexlab.contact import terrain_basis
 from hexlab.distribution import FootConstraints, FootRun, distribute, distribute_run
 from hexlab.dynamics import AffineRun, InverseDynamics
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
-from hexlab.planner import plan
+from hexlab.planner import MotionPlan, plan
 
 
 def _problems(count: int = 40, seed: int = 3) -> tuple[np.ndarray, ...]:
@@ -91,16 +91,20 @@ def test_arrays_it_cannot_pass_by_address_are_refused() -> None:
         daqp_direct.Batch(H, f, A, upper, lower, sense.astype(np.int64))
 
 
-@pytest.mark.parametrize("preset", ["tripod-flat", "bank-crab"])
-def test_the_batched_distribution_of_a_run_equals_the_step_by_step_one(preset: str) -> None:
-    scenario = presets.load(preset)
-    motion = plan(scenario)
+def _dynamics(preset: str) -> tuple[MotionPlan, AffineRun, np.ndarray]:
+    """A preset's plan, its steps' torque maps and the terrain normals under the feet (n, 6, 3), G."""
+    motion = plan(presets.load(preset))
     rm = robot_model(motion.robot)
     q, v, a = pinocchio_states(rm, motion)
     gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
+    return motion, InverseDynamics(rm).steps(q, v, a, gammas), normals
+
+
+@pytest.mark.parametrize("preset", ["tripod-flat", "bank-crab"])
+def test_the_batched_distribution_of_a_run_equals_the_step_by_step_one(preset: str) -> None:
+    motion, steps, normals = _dynamics(preset)
     bases = motion.terrain.orientation @ terrain_basis(normals)
     feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model="pyramid4") for k in range(len(motion.t))]
-    steps = InverseDynamics(rm).steps(q, v, a, gammas)
     limit = motion.robot.torque_limit
     run = distribute_run(steps, motion.contact, feet, limit)
     assert sum(d.feasible for d in run) > len(run) // 2
@@ -115,13 +119,8 @@ def test_the_batched_distribution_of_a_run_equals_the_step_by_step_one(preset: s
 
 
 def test_where_daqp_fails_without_proof_clarabel_decides(monkeypatch: pytest.MonkeyPatch) -> None:
-    scenario = presets.load("tripod-flat")
-    motion = plan(scenario)
-    rm = robot_model(motion.robot)
-    q, v, a = pinocchio_states(rm, motion)
-    gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
+    motion, steps, normals = _dynamics("tripod-flat")
     feet = [FootConstraints(terrain_basis(normals[k]), mu=motion.terrain.mu) for k in range(len(motion.t))]
-    steps = InverseDynamics(rm).steps(q, v, a, gammas)
     limit = motion.robot.torque_limit
     expected = distribute_run(steps, motion.contact, feet, limit)
     solve = daqp_direct.Batch.solve
@@ -144,12 +143,7 @@ def test_where_daqp_fails_without_proof_clarabel_decides(monkeypatch: pytest.Mon
 
 
 def test_runs_of_steps_are_sequences_of_their_steps() -> None:
-    scenario = presets.load("bank-crab")
-    motion = plan(scenario)
-    rm = robot_model(motion.robot)
-    q, v, a = pinocchio_states(rm, motion)
-    gammas, normals, _, _ = foot_geometry(motion, contact_params(motion))
-    run = InverseDynamics(rm).steps(q, v, a, gammas)
+    motion, run, normals = _dynamics("bank-crab")
     listed = [run[k] for k in range(len(run))]
     again = AffineRun.of(listed)
     assert len(again) == len(run) and np.array_equal(again.U, run.U) and np.array_equal(again.b_base, run.b_base)

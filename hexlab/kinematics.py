@@ -12,7 +12,8 @@ and a right leg pointing down has β > 0, a left leg β < 0 (the book's ±16°, 
 Arrays: joint angles ``q`` are shaped ``(..., 6, 3)`` as ``[leg, (θ1, β2, β3)]`` in rad;
 positions ``(..., 6, 3)`` in m. The inverse kinematics is the book's Eqs. 3.29–3.31 in atan2
 form with per-side branches (docs/physics.md, "Inverse-kinematics branches"); rates and
-accelerations come from the analytic leg Jacobian.
+accelerations come from the analytic leg Jacobian, inverted in closed form in each leg's coxa
+frame.
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ def inverse_kinematics(robot: Robot, feet_body: ArrayLike, *, times: ArrayLike |
 
 
 def joint_rates(robot: Robot, q: ArrayLike, foot_velocity_body: ArrayLike) -> FloatArray:
-    """Joint rates from the foot velocity: q̇ = J⁻¹·k̇.
+    """Joint rates from the foot velocity: q̇ = J⁻¹·k̇, solved in closed form in the leg plane.
 
     Args:
         robot: the robot.
@@ -141,7 +142,7 @@ def joint_rates(robot: Robot, q: ArrayLike, foot_velocity_body: ArrayLike) -> Fl
     Returns:
         q̇ (rad/s), shape ``(..., 6, 3)``.
     """
-    return _solve(leg_jacobian(robot, q), foot_velocity_body)
+    return _LegPlane(robot, q).rates(foot_velocity_body)
 
 
 def joint_accelerations(robot: Robot, q: ArrayLike, qd: ArrayLike, foot_accel_body: ArrayLike) -> FloatArray:
@@ -156,16 +157,14 @@ def joint_accelerations(robot: Robot, q: ArrayLike, qd: ArrayLike, foot_accel_bo
     Returns:
         q̈ (rad/s²), shape ``(..., 6, 3)``.
     """
-    chain = leg_chain(robot, q)
-    jac = _jacobian(chain)
-    return _solve(jac, np.asarray(foot_accel_body, dtype=float) - _velocity_product(chain, np.asarray(qd, float)))
+    return _LegPlane(robot, q).accelerations(np.asarray(qd, dtype=float), foot_accel_body)
 
 
 def joint_motion(
     robot: Robot, q: ArrayLike, foot_velocity_body: ArrayLike, foot_accel_body: ArrayLike
 ) -> tuple[FloatArray, FloatArray, LegChain]:
-    """q̇ and q̈ as :func:`joint_rates` and :func:`joint_accelerations` give them, from one
-    forward-kinematics pass and one Jacobian.
+    """q̇ and q̈ as :func:`joint_rates` and :func:`joint_accelerations` give them, with the legs'
+    forward kinematics.
 
     Args:
         robot: the robot.
@@ -177,11 +176,9 @@ def joint_motion(
         q̇ (rad/s) and q̈ (rad/s²), each of shape ``(..., 6, 3)``, and the legs' :class:`LegChain`
         at q (for :func:`chain_com`).
     """
-    chain = leg_chain(robot, q)
-    jac = _jacobian(chain)
-    qd = _solve(jac, foot_velocity_body)
-    qdd = _solve(jac, np.asarray(foot_accel_body, dtype=float) - _velocity_product(chain, qd))
-    return qd, qdd, chain
+    plane = _LegPlane(robot, q)
+    qd = plane.rates(foot_velocity_body)
+    return qd, plane.accelerations(qd, foot_accel_body), leg_chain(robot, q)
 
 
 def feet_in_body(base_position: ArrayLike, base_rotation: ArrayLike, feet: ArrayLike) -> FloatArray:
@@ -322,23 +319,64 @@ def _jacobian(chain: LegChain) -> FloatArray:
     return np.stack(cols, axis=-1)
 
 
-def _velocity_product(chain: LegChain, qd: FloatArray) -> FloatArray:
-    """J̇·q̇: the foot acceleration relative to the hip with q̈ = 0 (L0), m/s²."""
-    p = chain.points
-    axis = chain.axis_pitch
-    w1 = qd[..., 0:1] * _EZ
-    w2 = w1 + qd[..., 1:2] * axis
-    w3 = w2 + qd[..., 2:3] * axis
-    alpha2 = qd[..., 1:2] * _cross(w1, axis)
-    alpha3 = alpha2 + qd[..., 2:3] * _cross(w2, axis)
-    r1, r2, r3 = p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 1, :], p[..., 3, :] - p[..., 2, :]
-    a1 = _cross(w1, _cross(w1, r1))
-    a2 = a1 + _cross(alpha2, r2) + _cross(w2, _cross(w2, r2))
-    return a2 + _cross(alpha3, r3) + _cross(w3, _cross(w3, r3))
+class _LegPlane:
+    """The legs at joint angles q in their coxa frames Rz(θ1), where the Jacobian of a Z-Y-Y leg
+    is sparse and q̇ = J⁻¹·k̇ has a closed form.
+
+    In the coxa frame the femur and tibia vectors are r2 = Ry(β2)·l2 and r3 = Ry(β2 + β3)·l3, the
+    foot p = l1 + r2 + r3 from the hip, and the Jacobian's columns (:func:`leg_jacobian`) are
+    ẑ × p = (−p_y, p_x, 0), ŷ × (r2 + r3) and ŷ × r3 = (r_z, 0, −r_x). Its second row gives θ̇1
+    from the foot's sideways rate; the first and third a 2 × 2 system in β̇2, β̇3, whose
+    determinant (r2 × r3)_y vanishes only with the knee straight. Arrays are (..., 6).
+    """
+
+    def __init__(self, robot: Robot, q: ArrayLike) -> None:
+        q = np.asarray(q, dtype=float)
+        self.c1, self.s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+        l1, l2, l3 = (robot.link_vectors[:, j] for j in range(3))  # (6, 3) each, own frames
+        self.r2x, self.r2z = _pitched(q[..., 1], l2)
+        self.r3x, self.r3z = _pitched(q[..., 1] + q[..., 2], l3)
+        self.r23x, self.r23z = self.r2x + self.r3x, self.r2z + self.r3z
+        self.px = l1[:, 0] + self.r23x
+        self.py = l1[:, 1] + l2[:, 1] + l3[:, 1]
+        self.det = self.r23x * self.r3z - self.r23z * self.r3x
+
+    def rates(self, foot_velocity_body: ArrayLike) -> FloatArray:
+        """q̇ (rad/s, (..., 6, 3)) for the foot velocity k̇ relative to the hip, L0 (m/s)."""
+        return self._solve(np.asarray(foot_velocity_body, dtype=float))
+
+    def accelerations(self, qd: FloatArray, foot_accel_body: ArrayLike) -> FloatArray:
+        """q̈ (rad/s², (..., 6, 3)) for q̇ and the foot acceleration k̈ relative to the hip, L0 (m/s²).
+
+        J̇q̇, the foot's acceleration with q̈ = 0, in the coxa frame with w = θ̇1, u = β̇2 and
+        v = β̇2 + β̇3: x = −w²·p_x − u²·r2x − v²·r3x, y = −w²·p_y + 2w·(u·r2z + v·r3z) (the
+        Coriolis term of the turning plane), z = −u²·r2z − v²·r3z; expressed in L0 it is
+        subtracted from k̈ before the solve.
+        """
+        w, u = qd[..., 0], qd[..., 1]
+        v = u + qd[..., 2]
+        bias_x = -(w * w) * self.px - u * u * self.r2x - v * v * self.r3x
+        bias_y = -(w * w) * self.py + 2.0 * w * (u * self.r2z + v * self.r3z)
+        bias_z = -(u * u * self.r2z + v * v * self.r3z)
+        bias = np.stack([self.c1 * bias_x - self.s1 * bias_y, self.s1 * bias_x + self.c1 * bias_y, bias_z], axis=-1)
+        return self._solve(np.asarray(foot_accel_body, dtype=float) - bias)
+
+    def _solve(self, rhs: FloatArray) -> FloatArray:
+        """J⁻¹·rhs for rhs (..., 6, 3) in L0."""
+        x = self.c1 * rhs[..., 0] + self.s1 * rhs[..., 1]  # rhs in the coxa frame
+        y = self.c1 * rhs[..., 1] - self.s1 * rhs[..., 0]
+        z = rhs[..., 2]
+        theta1 = y / self.px
+        along = x + self.py * theta1
+        beta2 = (-self.r3x * along - self.r3z * z) / self.det
+        beta3 = (self.r23x * along + self.r23z * z) / self.det
+        return np.stack([theta1, beta2, beta3], axis=-1)
 
 
-def _solve(jac: FloatArray, rhs: ArrayLike) -> FloatArray:
-    return np.linalg.solve(jac, np.asarray(rhs, dtype=float)[..., None])[..., 0]
+def _pitched(angle: FloatArray, vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Ry(angle)·v for per-leg vectors (6, 3) and angles (..., 6): its x and z (..., 6); y is v's."""
+    c, s = np.cos(angle), np.sin(angle)
+    return c * vectors[:, 0] + s * vectors[:, 2], c * vectors[:, 2] - s * vectors[:, 0]
 
 
 def _wrap(angle: FloatArray) -> FloatArray:

@@ -80,6 +80,23 @@ def test_jacobian_against_finite_differences(robot: Robot) -> None:
         np.testing.assert_allclose(jac[..., j], fd, atol=1e-8)
 
 
+def test_closed_form_rates_and_accelerations_match_the_jacobian_solve(robot: Robot) -> None:
+    """joint_rates and joint_accelerations invert the leg Jacobian in closed form in the coxa frame;
+    the general route solves J·q̇ = k̇ by LU, and takes J̇q̇ from central differences of J along q̇."""
+    rng = np.random.default_rng(11)
+    q = random_joints(rng, 200)
+    k_d, k_dd = rng.normal(size=q.shape) * 0.3, rng.normal(size=q.shape) * 3.0
+    jac = leg_jacobian(robot, q)
+    qd = joint_rates(robot, q, k_d)
+    np.testing.assert_allclose(qd, np.linalg.solve(jac, k_d[..., None])[..., 0], rtol=1e-10, atol=1e-12)
+    h = 1e-6
+    jdot_qd = np.einsum(
+        "...ij,...j->...i", (leg_jacobian(robot, q + h * qd) - leg_jacobian(robot, q - h * qd)) / (2 * h), qd
+    )
+    want = np.linalg.solve(jac, (k_dd - jdot_qd)[..., None])[..., 0]
+    np.testing.assert_allclose(joint_accelerations(robot, q, qd, k_dd), want, rtol=1e-6, atol=1e-6)
+
+
 def _path(t: float) -> dict[str, np.ndarray]:
     """A smooth body and foot path with exact derivatives (value, rate, acceleration)."""
     w = 1.3

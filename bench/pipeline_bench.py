@@ -86,7 +86,7 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
     else:
         bases = np.broadcast_to(terrain_basis(np.array([0.0, 0.0, 1.0])), (n, 6, 3, 3))
     feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model=scenario.dynamics.friction_model) for k in range(n)]
-    steps = dyn.steps(q, v, a, gammas)
+    steps = dyn.steps(q, v, a, gammas, motion.feet)
     qps = _stated_qps(steps, motion.contact, feet, motion.robot.torque_limit)
 
     rot = motion.base_rotation
@@ -106,7 +106,7 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
         joint_accelerations(motion.robot, qq, qd, kdd)
 
     def rnea_all() -> None:
-        dyn.steps(q, v, a, gammas)
+        dyn.steps(q, v, a, gammas, motion.feet)
 
     def qp_all() -> None:
         distribute_run(steps, motion.contact, feet, motion.robot.torque_limit)

@@ -22,6 +22,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from hexlab.frames import quaternion_to_matrix, skew
+from hexlab.kinematics import foot_positions
 from hexlab.model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -31,12 +33,14 @@ def force_to_generalized(jacobian: FloatArray, gamma: FloatArray) -> FloatArray:
     """Map a foot force F (3,) to generalized forces: ``K = J_vᵀ + J_ωᵀ·Γ`` (..., nv, 3).
 
     The ground wrench ``[F; Γ·F]`` at the foot point P_i3 does the generalized force ``K·F``
-    (book Eqs. 4.45–4.51). Leading axes (several feet) broadcast.
+    (book Eqs. 4.45–4.51). The Jacobian may be taken at any point O instead, with the moment
+    about O: ``Γ + [r]×`` for the foot at r from O. Leading axes (several feet) broadcast.
 
     Args:
-        jacobian: the foot's frame Jacobian in pinocchio's LOCAL_WORLD_ALIGNED (world axes at
-            the foot), shape ``(..., 6, nv)``, rows linear (m per unit of v) then angular (rad).
-        gamma: the contact-moment map with ``T = Γ·F``, shape ``(..., 3, 3)`` (N·m per N, i.e. m).
+        jacobian: the Jacobian of the point where the moment is taken, world axes (pinocchio's
+            LOCAL_WORLD_ALIGNED at the foot, or its WORLD at the origin), shape ``(..., 6, nv)``,
+            rows linear (m per unit of v) then angular (rad).
+        gamma: the moment map about that point, ``T = Γ·F``, shape ``(..., 3, 3)`` (N·m per N, i.e. m).
 
     Returns:
         ``K``, shape ``(..., nv, 3)``: generalized force per N of foot force, in the units of
@@ -83,12 +87,14 @@ class InverseDynamics:
         self.data = self.model.createData()
         self.joint_rows = robot_model.v_index  # (6, 3)
         # the columns of each foot's Jacobian that can be nonzero, the base's and its own leg's joints,
-        # as flat indices into the six Jacobians (6, 6, nv) of a step
+        # as flat indices into a step's joint Jacobians (6, nv), foot by foot: (6 feet, 6 rows, 9)
         own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6, 9)
-        foot, row = np.arange(6)[:, None, None], np.arange(6)[None, :, None]
-        self._own_columns = ((foot * 6 + row) * self.model.nv + own[:, None, :]).reshape(-1)
+        row = np.arange(6)[None, :, None]
+        self._own_columns = (row * self.model.nv + own[:, None, :]).reshape(-1)
 
-    def step(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineTorques:
+    def step(
+        self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray, feet: FloatArray | None = None
+    ) -> AffineTorques:
         """The affine torque map τ = V + U·F and the base balance of one time step.
 
         Args:
@@ -99,41 +105,50 @@ class InverseDynamics:
             a: acceleration, shape ``(nv,)``, as ``v`` (m/s², rad/s²), the spatial (body-frame)
                 acceleration of pinocchio.
             gammas: the contact-moment maps Γ_i of the six feet, shape ``(6, 3, 3)`` (N·m per N).
+            feet: the points P_i3 in G0 where the ground wrenches act, shape ``(6, 3)`` (m); by
+                default the foot frames' points, from the legs' forward kinematics of ``q``.
 
         Returns:
             The step's :class:`AffineTorques` (V, U, base rows, COM in G0, centroidal momentum
             and its rate about the COM, world axes).
         """
-        return self.steps(q[None], v[None], a[None], gammas[None])[0]
+        return self.steps(q[None], v[None], a[None], gammas[None], None if feet is None else feet[None])[0]
 
-    def steps(self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray) -> AffineRun:
-        """:meth:`step` of every time step of a run: pinocchio per step, the foot maps K of all
-        steps at once.
+    def steps(
+        self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray, feet: FloatArray | None = None
+    ) -> AffineRun:
+        """:meth:`step` of every time step of a run: pinocchio per step (one kinematic pass, the
+        joint Jacobians, the centroidal terms, RNEA), the foot maps K of all steps at once from the
+        joints' Jacobians at the world origin, each foot's wrench moved there.
 
         Args:
             q: configurations (n, nq), as :meth:`step`'s.
             v: velocities (n, nv).
             a: accelerations (n, nv).
             gammas: contact-moment maps (n, 6, 3, 3) (N·m per N).
+            feet: the foot points (n, 6, 3) in G0 (m), as :meth:`step`'s (the plan's feet, which
+                the legs reach exactly, spare their forward kinematics).
 
         Returns:
             The :class:`AffineTorques` of each step, in order, held as arrays over the run.
         """
         model, data = self.model, self.data
-        n, frames = len(q), self.rm.foot_frames
+        n = len(q)
         rnea = np.empty((n, model.nv))
-        jacobians = np.empty((n, len(frames), 6, model.nv))
+        jacobians = np.empty((n, 6, model.nv))
         com, centroidal, rate = np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6))
         for k in range(n):  # one kinematic pass serves the Jacobians and the centroidal momenta
-            pin.forwardKinematics(model, data, q[k], v[k], a[k])
-            pin.computeJointJacobians(model, data)  # a frame's Jacobian takes its joint's placement
-            for i, frame in enumerate(frames):
-                jacobians[k, i] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            pin.computeCentroidalMomentumTimeVariation(model, data)
-            com[k], centroidal[k], rate[k] = data.com[0], data.hg.vector, data.dhg.vector
-            rnea[k] = pin.rnea(model, data, q[k], v[k], a[k])
+            qk, vk, ak = q[k], v[k], a[k]
+            pin.forwardKinematics(model, data, qk, vk, ak)
+            pin.computeJointJacobians(model, data)
+            jacobians[k] = data.J  # every joint's column, world axes at the world origin
+            rate[k] = pin.computeCentroidalMomentumTimeVariation(model, data).vector
+            com[k], centroidal[k] = data.com[0], data.hg.vector
+            rnea[k] = pin.rnea(model, data, qk, vk, ak)
         own = np.take(jacobians.reshape(n, -1), self._own_columns, axis=1).reshape(n, 6, 6, 9)
-        maps = force_to_generalized(own, gammas)  # (n, 6, 9, 3): onto the base, then the leg's joints
+        # the ground wrench of foot i moved from P_i3 to the origin: moment (Γ_i + [r_i]×)·F
+        feet = self._feet(q) if feet is None else feet
+        maps = force_to_generalized(own, gammas + skew(feet))  # (n, 6, 9, 3): base, then the leg's joints
         return AffineRun(
             V=rnea[:, self.joint_rows],
             U=-maps[:, :, 6:],
@@ -143,6 +158,13 @@ class InverseDynamics:
             centroidal=centroidal,
             centroidal_rate=rate,
         )
+
+    def _feet(self, q: FloatArray) -> FloatArray:
+        """The foot points P_i3 in G0 (n, 6, 3), m, of configurations ``q`` (n, nq): the legs'
+        forward kinematics from the base pose, as pinocchio places the foot frames."""
+        rotation = quaternion_to_matrix(q[:, [6, 3, 4, 5]])  # pinocchio's (x, y, z, w) → (w, x, y, z)
+        feet = foot_positions(self.rm.robot, q[:, self.rm.q_index])  # L0 from P0
+        return q[:, None, :3] + np.einsum("nij,nlj->nli", rotation, feet)
 
 
 @dataclass(frozen=True)

@@ -186,7 +186,7 @@ def dynamics_series(
     solver = scenario.dynamics.solver
     limit = robot.torque_limit
 
-    steps = dyn.steps(q, v, a, gammas)
+    steps = dyn.steps(q, v, a, gammas, motion.feet)
     com = steps.com
     centroidal = steps.centroidal  # momenta about the COM (pinocchio)
     linear = centroidal[:, :3]

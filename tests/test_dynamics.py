@@ -12,7 +12,7 @@ from hexlab.distribution import FootConstraints, distribute
 from hexlab.dynamics import InverseDynamics, force_to_generalized
 from hexlab.kinematics import inverse_kinematics
 from hexlab.model import RobotModel
-from hexlab.planner import neutral_feet
+from hexlab.planner import neutral_feet, plan
 from hexlab.results import Result
 from hexlab.robot import GRAVITY, Robot
 from hexlab.simulate import simulate
@@ -37,6 +37,30 @@ def test_force_to_generalized_is_j_transpose_of_the_wrench(robot_model: RobotMod
     force = rng.normal(size=3)
     wrench = np.concatenate([force, gamma @ force])
     np.testing.assert_allclose(force_to_generalized(jac, gamma) @ force, jac.T @ wrench, atol=1e-12)
+
+
+def test_the_run_s_foot_maps_are_those_of_pinocchio_s_foot_frame_jacobians() -> None:
+    """InverseDynamics.steps takes every joint's Jacobian at the world origin once per step and moves
+    each foot's wrench there (moment (Γ + [r]×)·F); the second route is pinocchio's Jacobian of each
+    foot frame (LOCAL_WORLD_ALIGNED, at the foot) with the moment Γ·F, on a crab run on a bank."""
+    from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
+
+    motion = plan(presets.load("bank-crab"))
+    rm = robot_model(motion.robot)
+    q, v, a = pinocchio_states(rm, motion)
+    gammas = foot_geometry(motion, contact_params(motion))[0]
+    run = InverseDynamics(rm).steps(q, v, a, gammas)
+    data = rm.model.createData()
+    for k in range(0, len(q), 9):
+        pin.forwardKinematics(rm.model, data, q[k], v[k], a[k])
+        pin.computeJointJacobians(rm.model, data)
+        pin.updateFramePlacements(rm.model, data)
+        for leg, frame in enumerate(rm.foot_frames):
+            jac = pin.getFrameJacobian(rm.model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            maps = force_to_generalized(jac, gammas[k, leg])  # (nv, 3)
+            np.testing.assert_allclose(run.A_base[k, leg], maps[:6], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(run.U[k, leg], -maps[rm.v_index[leg]], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.V[k], pin.rnea(rm.model, data, q[k], v[k], a[k])[rm.v_index], atol=1e-12)
 
 
 def test_static_stance_balances_the_weight_and_matches_gravity_torques(robot: Robot, robot_model: RobotModel) -> None:

@@ -45,9 +45,10 @@ constraint whose dual lies within the solver's tolerance of :data:`DUAL_TOLERANC
 SOLVER_LIMITED = frozenset({"book-3.3.1", "book-3.3.2", "tripod-flat-cone-impact"})
 """Cases whose answers a solver defines only to its tolerance, compared to :data:`PORTABLE`
 everywhere: the exact cone (Clarabel, interior point), the softened stage of every step of
-case 3.3.2, and the μ* of case 3.3.1's tipping steps (their normal forces near zero). A formula
-upstream that is as exact as before but rounds differently in the last bit (the joint rates'
-closed-form solve, which replaced an LU solve) moves them by up to 6e-6 N, 6e-8 N and 2e-8."""
+case 3.3.2, and the μ* of case 3.3.1's tipping steps (their normal forces near zero). Formulas
+upstream that are as exact as before but round differently in the last bit (the joint rates'
+closed-form solve in place of an LU solve; the foot maps from the joints' Jacobians at the origin
+in place of each foot frame's) move them by up to 7e-6 N, 1.5e-7 N and 3.2e-7."""
 NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
     # name: (preset, overrides, kinematics only)

@@ -59,12 +59,7 @@ def leg_chain(robot: Robot, q: ArrayLike) -> LegChain:
     Returns:
         The :class:`LegChain`: points S_i, P_i1..P_i3 and link frames, in L0 from P0 (m).
     """
-    q = np.asarray(q, dtype=float)
-    frames = _link_frames(q[..., 0], q[..., 1], q[..., 1] + q[..., 2])
-    steps = _apply(frames, robot.link_vectors)
-    hips = np.broadcast_to(robot.hip_array, steps.shape[:-2] + (3,))
-    points = np.concatenate([hips[..., None, :], hips[..., None, :] + np.cumsum(steps, axis=-2)], axis=-2)
-    return LegChain(points=points, frames=frames, axis_pitch=frames[..., 0, :, 1].copy())
+    return _LegPlane(robot, q).chain()
 
 
 def foot_positions(robot: Robot, q: ArrayLike) -> FloatArray:
@@ -178,7 +173,7 @@ def joint_motion(
     """
     plane = _LegPlane(robot, q)
     qd = plane.rates(foot_velocity_body)
-    return qd, plane.accelerations(qd, foot_accel_body), leg_chain(robot, q)
+    return qd, plane.accelerations(qd, foot_accel_body), plane.chain()
 
 
 def feet_in_body(base_position: ArrayLike, base_rotation: ArrayLike, feet: ArrayLike) -> FloatArray:
@@ -219,17 +214,13 @@ def relative_foot_motion(
     Returns:
         ``(k, k̇, k̈)`` in L0 (m, m/s, m/s²), each shape ``(..., 6, 3)``.
     """
-    rot = np.asarray(base_rotation, dtype=float)
-
-    def to_body(v: ArrayLike) -> FloatArray:
-        return np.einsum("...ji,...lj->...li", rot, np.asarray(v, dtype=float))
-
-    w_b = np.einsum("...ji,...j->...i", rot, np.asarray(omega, dtype=float))[..., None, :]
-    wd_b = np.einsum("...ji,...j->...i", rot, np.asarray(omega_dot, dtype=float))[..., None, :]
-    k = to_body(rel)
-    rel_dot_b = to_body(rel_dot)
+    rates = [np.asarray(w, dtype=float)[..., None, :] for w in (omega, omega_dot)]
+    vectors = np.concatenate([np.asarray(v, dtype=float) for v in (rel, rel_dot, rel_ddot)] + rates, axis=-2)
+    body = vectors @ np.asarray(base_rotation, dtype=float)  # row vectors: vᵀ·A = (Aᵀv)ᵀ, all at once
+    k, rel_dot_b, rel_ddot_b = body[..., 0:6, :], body[..., 6:12, :], body[..., 12:18, :]
+    w_b, wd_b = body[..., 18:19, :], body[..., 19:20, :]
     k_dot = rel_dot_b - _cross(w_b, k)
-    k_ddot = to_body(rel_ddot) - _cross(w_b, rel_dot_b) - _cross(wd_b, k) - _cross(w_b, k_dot)
+    k_ddot = rel_ddot_b - _cross(w_b, rel_dot_b) - _cross(wd_b, k) - _cross(w_b, k_dot)
     return k, k_dot, k_ddot
 
 
@@ -282,16 +273,14 @@ def _apply(frames: FloatArray, vectors: FloatArray) -> FloatArray:
     return frames[..., 0] * v[..., 0] + frames[..., 1] * v[..., 1] + frames[..., 2] * v[..., 2]
 
 
-def _link_frames(theta1: FloatArray, beta2: FloatArray, beta23: FloatArray) -> FloatArray:
-    """Frames (..., 3, 3, 3) of coxa Rz(θ1), femur Rz(θ1)·Ry(β2) and tibia Rz(θ1)·Ry(β2 + β3),
-    written element by element: the products of the elementary rotations, without one small
-    matrix product per leg and step."""
-    c1, s1 = np.cos(theta1), np.sin(theta1)
-    frames = np.zeros(theta1.shape + (3, 3, 3))
+def _link_frames(c1: FloatArray, s1: FloatArray, pitches: tuple[tuple[FloatArray, FloatArray], ...]) -> FloatArray:
+    """Frames (..., 3, 3, 3) of coxa Rz(θ1), femur Rz(θ1)·Ry(β2) and tibia Rz(θ1)·Ry(β2 + β3) from
+    the cosines and sines of θ1 and of the two pitches, written element by element: the products of
+    the elementary rotations, without one small matrix product per leg and step."""
+    frames = np.zeros(c1.shape + (3, 3, 3))
     coxa = frames[..., 0, :, :]
     coxa[..., 0, 0], coxa[..., 0, 1], coxa[..., 1, 0], coxa[..., 1, 1], coxa[..., 2, 2] = c1, -s1, s1, c1, 1.0
-    for j, angle in ((1, beta2), (2, beta23)):
-        cb, sb = np.cos(angle), np.sin(angle)
+    for j, (cb, sb) in enumerate(pitches, start=1):
         link = frames[..., j, :, :]  # Rz(θ1)·Ry(b) = [[c1·cb, −s1, c1·sb], [s1·cb, c1, s1·sb], [−sb, 0, cb]]
         link[..., 0, 0], link[..., 0, 1], link[..., 0, 2] = c1 * cb, -s1, c1 * sb
         link[..., 1, 0], link[..., 1, 1], link[..., 1, 2] = s1 * cb, c1, s1 * sb
@@ -320,8 +309,8 @@ def _jacobian(chain: LegChain) -> FloatArray:
 
 
 class _LegPlane:
-    """The legs at joint angles q in their coxa frames Rz(θ1), where the Jacobian of a Z-Y-Y leg
-    is sparse and q̇ = J⁻¹·k̇ has a closed form.
+    """The legs at joint angles q in their coxa frames Rz(θ1), where the forward kinematics is
+    planar and the Jacobian of a Z-Y-Y leg sparse, so that q̇ = J⁻¹·k̇ has a closed form.
 
     In the coxa frame the femur and tibia vectors are r2 = Ry(β2)·l2 and r3 = Ry(β2 + β3)·l3, the
     foot p = l1 + r2 + r3 from the hip, and the Jacobian's columns (:func:`leg_jacobian`) are
@@ -332,14 +321,34 @@ class _LegPlane:
 
     def __init__(self, robot: Robot, q: ArrayLike) -> None:
         q = np.asarray(q, dtype=float)
+        self.robot = robot
         self.c1, self.s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+        beta23 = q[..., 1] + q[..., 2]
+        self.pitches = ((np.cos(q[..., 1]), np.sin(q[..., 1])), (np.cos(beta23), np.sin(beta23)))
         l1, l2, l3 = (robot.link_vectors[:, j] for j in range(3))  # (6, 3) each, own frames
-        self.r2x, self.r2z = _pitched(q[..., 1], l2)
-        self.r3x, self.r3z = _pitched(q[..., 1] + q[..., 2], l3)
+        (c2, s2), (c23, s23) = self.pitches
+        self.r2x, self.r2z = c2 * l2[:, 0] + s2 * l2[:, 2], c2 * l2[:, 2] - s2 * l2[:, 0]
+        self.r3x, self.r3z = c23 * l3[:, 0] + s23 * l3[:, 2], c23 * l3[:, 2] - s23 * l3[:, 0]
         self.r23x, self.r23z = self.r2x + self.r3x, self.r2z + self.r3z
         self.px = l1[:, 0] + self.r23x
         self.py = l1[:, 1] + l2[:, 1] + l3[:, 1]
         self.det = self.r23x * self.r3z - self.r23z * self.r3x
+
+    def chain(self) -> LegChain:
+        """The legs' points S_i, P_i1..P_i3 and link frames in L0 (:func:`leg_chain`): the planar
+        points l1, l1 + r2 and p of the coxa frame, turned by Rz(θ1) and moved to the hip."""
+        l1, l2 = self.robot.link_vectors[:, 0], self.robot.link_vectors[:, 1]
+        shape = self.c1.shape + (4,)
+        x = np.zeros(shape)  # the four points in the coxa frame from the hip
+        x[..., 1], x[..., 2], x[..., 3] = l1[:, 0], l1[:, 0] + self.r2x, self.px
+        y = np.zeros(shape)
+        y[..., 1], y[..., 2], y[..., 3] = l1[:, 1], l1[:, 1] + l2[:, 1], self.py
+        z = np.zeros(shape)
+        z[..., 1], z[..., 2], z[..., 3] = l1[:, 2], l1[:, 2] + self.r2z, l1[:, 2] + self.r23z
+        c1, s1, hips = self.c1[..., None], self.s1[..., None], self.robot.hip_array[:, None, :]
+        points = np.stack([c1 * x - s1 * y + hips[..., 0], s1 * x + c1 * y + hips[..., 1], z + hips[..., 2]], axis=-1)
+        frames = _link_frames(self.c1, self.s1, self.pitches)
+        return LegChain(points=points, frames=frames, axis_pitch=frames[..., 0, :, 1].copy())
 
     def rates(self, foot_velocity_body: ArrayLike) -> FloatArray:
         """q̇ (rad/s, (..., 6, 3)) for the foot velocity k̇ relative to the hip, L0 (m/s)."""
@@ -371,12 +380,6 @@ class _LegPlane:
         beta2 = (-self.r3x * along - self.r3z * z) / self.det
         beta3 = (self.r23x * along + self.r23z * z) / self.det
         return np.stack([theta1, beta2, beta3], axis=-1)
-
-
-def _pitched(angle: FloatArray, vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Ry(angle)·v for per-leg vectors (6, 3) and angles (..., 6): its x and z (..., 6); y is v's."""
-    c, s = np.cos(angle), np.sin(angle)
-    return c * vectors[:, 0] + s * vectors[:, 2], c * vectors[:, 2] - s * vectors[:, 0]
 
 
 def _wrap(angle: FloatArray) -> FloatArray:

@@ -159,17 +159,17 @@ def support_polygon(feet: ArrayLike) -> IntArray:
     """
     f = _feet_array(feet, min_cols=2)
     k = f.shape[0]
-    if k == 0 or not np.all(np.isfinite(f[:, :2])):
+    if k == 0 or not np.isfinite(f[:, :2]).all():
         return _EMPTY_I.copy()
-    p = f[:, :2]
-    spread = float(np.max(np.ptp(p, axis=0)))
+    pts: list[tuple[float, float]] = [(x, y) for x, y, *_ in f.tolist()]  # plain floats: a few points
+    xs, ys = [x for x, _ in pts], [y for _, y in pts]
+    spread = max(max(xs) - min(xs), max(ys) - min(ys))
     if k == 1 or spread == 0.0:
         return np.array([0], dtype=np.intp)
     tol_len = _REL_TOL * spread
     tol_cross = _REL_TOL * spread * spread
 
-    order = np.lexsort((p[:, 1], p[:, 0]))
-    pts: list[tuple[float, float]] = [(float(p[i, 0]), float(p[i, 1])) for i in range(k)]
+    order = sorted(range(k), key=pts.__getitem__)  # by x, then y; ties keep their input order
     uniq: list[int] = []
     for i in order:
         if uniq:

@@ -68,7 +68,16 @@ def bryant(alpha: ArrayLike, beta: ArrayLike, theta: ArrayLike) -> FloatArray:
     Returns:
         ``A^{GL0}`` (components in L0 → in G), shape ``(..., 3, 3)``.
     """
-    return rot_x(alpha) @ rot_y(beta) @ rot_z(theta)
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+    ct, st = np.cos(theta), np.sin(theta)
+    # Rx(α)·(Ry(β)·Rz(θ)) written out: Ry·Rz has rows (cβcθ, −cβsθ, sβ), (sθ, cθ, 0), (−sβcθ, sβsθ, cβ)
+    return _stack(
+        [
+            [cb * ct, -cb * st, sb],
+            [ca * st + sa * (sb * ct), ca * ct - sa * (sb * st), -sa * cb],
+            [sa * st - ca * (sb * ct), sa * ct + ca * (sb * st), ca * cb],
+        ]
+    )
 
 
 def bryant_rates_matrix(eta: ArrayLike) -> FloatArray:
@@ -114,6 +123,37 @@ def bryant_rates_matrix_dot(eta: ArrayLike, eta_dot: ArrayLike) -> FloatArray:
             [z, ca * ad, -sa * cb * ad - ca * sb * bd],
         ]
     )
+
+
+def bryant_angular_motion(eta: ArrayLike, eta_dot: ArrayLike, eta_ddot: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """ω = E(η)·η̇ and ω̇ = E·η̈ + Ė·η̇ (:func:`bryant_rates_matrix` and its derivative), written
+    out: with the cosines and sines of α and β,
+
+        ω = (α̇ + sβ·θ̇,  cα·β̇ − sα·cβ·θ̇,  sα·β̇ + cα·cβ·θ̇).
+
+    Args:
+        eta: Bryant angles ``(α, β, θ)`` (rad), shape ``(..., 3)``.
+        eta_dot: their rates η̇ (rad/s), the same shape.
+        eta_ddot: their accelerations η̈ (rad/s²), the same shape.
+
+    Returns:
+        ω (rad/s) and ω̇ (rad/s²) in the outer frame's components, each of shape ``(..., 3)``.
+    """
+    eta, eta_dot, eta_ddot = (np.asarray(x, dtype=float) for x in (eta, eta_dot, eta_ddot))
+    ca, sa, cb, sb = np.cos(eta[..., 0]), np.sin(eta[..., 0]), np.cos(eta[..., 1]), np.sin(eta[..., 1])
+    ad, bd, td = eta_dot[..., 0], eta_dot[..., 1], eta_dot[..., 2]
+    add, bdd, tdd = eta_ddot[..., 0], eta_ddot[..., 1], eta_ddot[..., 2]
+    sacb, cacb = sa * cb, ca * cb
+    omega = np.stack([ad + sb * td, ca * bd - sacb * td, sa * bd + cacb * td], axis=-1)
+    omega_dot = np.stack(
+        [
+            add + sb * tdd + cb * bd * td,
+            ca * bdd - sacb * tdd - sa * ad * bd + (sa * sb * bd - cacb * ad) * td,
+            sa * bdd + cacb * tdd + ca * ad * bd - (sacb * ad + ca * sb * bd) * td,
+        ],
+        axis=-1,
+    )
+    return omega, omega_dot
 
 
 def skew(v: ArrayLike) -> FloatArray:

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, rot_z
+from hexlab.frames import bryant, bryant_angular_motion, rot_z
 from hexlab.gait import CycleClock, Gait
 from hexlab.kinematics import (
     LegChain,
@@ -56,16 +56,19 @@ class TrunkState:
         """A^{G,L0} (n, 3, 3)."""
         return bryant(self.eta[:, 0], self.eta[:, 1], self.eta[:, 2])
 
+    @cached_property
+    def _angular(self) -> tuple[FloatArray, FloatArray]:
+        return bryant_angular_motion(self.eta, self.eta_rate, self.eta_accel)
+
     @property
     def omega(self) -> FloatArray:
         """Angular velocity of the trunk, G components (n, 3), rad/s."""
-        return np.einsum("nij,nj->ni", bryant_rates_matrix(self.eta), self.eta_rate)
+        return self._angular[0]
 
     @property
     def omega_dot(self) -> FloatArray:
         """Angular acceleration of the trunk, G components (n, 3), rad/s²."""
-        e, e_dot = bryant_rates_matrix(self.eta), bryant_rates_matrix_dot(self.eta, self.eta_rate)
-        return np.einsum("nij,nj->ni", e, self.eta_accel) + np.einsum("nij,nj->ni", e_dot, self.eta_rate)
+        return self._angular[1]
 
 
 @dataclass(frozen=True)
@@ -504,7 +507,7 @@ def plan(scenario: Scenario) -> MotionPlan:
     feet_a = np.stack([p.a for p in paths], axis=1)
     slip = np.stack([p.slip for p in paths], axis=1)
 
-    rot, omega, omega_dot = state.rotation, state.omega, state.omega_dot  # each computed once
+    rot, omega, omega_dot = state.rotation, state.omega, state.omega_dot
     k, k_dot, k_ddot = relative_foot_motion(
         rot,
         omega,

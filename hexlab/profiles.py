@@ -155,6 +155,8 @@ class StepSum:
         Returns:
             The profile at ``t``, shape of ``t`` (the profile's unit).
         """
+        if not len(self.a):  # no steps: the constant (a sum over none is +0.0)
+            return self.offset + np.zeros(np.shape(t))
         _, d = self._delta(t)
         return self.offset + (self.c * d * d * (3.0 - 2.0 * d)).sum(-1)
 
@@ -167,6 +169,8 @@ class StepSum:
         Returns:
             df/dt, shape of ``t`` (the profile's unit per s).
         """
+        if not len(self.a):
+            return np.zeros(np.shape(t))
         _, d = self._delta(t)
         return (6.0 * self.c * d * (1.0 - d) / (self.b - self.a)).sum(-1)
 
@@ -195,6 +199,8 @@ class StepSum:
         return self._antiderivative(t) - self._antiderivative(self.t_ref)
 
     def _antiderivative(self, t: ArrayLike) -> NDArray[np.float64]:
+        if not len(self.a):
+            return self.offset * np.asarray(t, dtype=float) + 0.0
         tt, d = self._delta(t)
         width = self.b - self.a
         inside = self.c * width * (d**3 - 0.5 * d**4)

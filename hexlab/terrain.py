@@ -685,7 +685,7 @@ def _segment_ends(a_xy: ArrayLike, b_xy: ArrayLike) -> tuple[FloatArray, FloatAr
     ends = []
     for name, p in (("a_xy", a_xy), ("b_xy", b_xy)):
         arr = np.asarray(p, dtype=float).ravel()
-        if arr.size < 2 or not np.all(np.isfinite(arr[:2])):
+        if arr.size < 2 or not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
             raise InputError(f"segment end {name} = {p!r} must hold finite (x, y[, z]) in m")
         ends.append(arr[:2])
     return ends[0], ends[1]

@@ -51,6 +51,18 @@ def test_rate_map_against_finite_differences() -> None:
     np.testing.assert_allclose(frames.bryant(*eta).T @ omega, book, atol=1e-9)
 
 
+def test_written_out_angular_motion_is_the_rate_maps() -> None:
+    rng = np.random.default_rng(6)
+    eta, eta_dot, eta_ddot = rng.uniform(-1.5, 1.5, (3, 50, 3))
+    omega, omega_dot = frames.bryant_angular_motion(eta, eta_dot, eta_ddot)
+    e, e_dot = frames.bryant_rates_matrix(eta), frames.bryant_rates_matrix_dot(eta, eta_dot)
+    np.testing.assert_allclose(omega, np.einsum("nij,nj->ni", e, eta_dot), atol=1e-14)
+    want = np.einsum("nij,nj->ni", e, eta_ddot) + np.einsum("nij,nj->ni", e_dot, eta_dot)
+    np.testing.assert_allclose(omega_dot, want, atol=1e-14)
+    rot = frames.rot_x(eta[:, 0]) @ frames.rot_y(eta[:, 1]) @ frames.rot_z(eta[:, 2])
+    np.testing.assert_allclose(frames.bryant(eta[:, 0], eta[:, 1], eta[:, 2]), rot, atol=1e-15)
+
+
 def test_skew_is_the_cross_product() -> None:
     rng = np.random.default_rng(4)
     v, w = rng.normal(size=(2, 10, 3))

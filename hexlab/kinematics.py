@@ -157,9 +157,9 @@ def joint_accelerations(robot: Robot, q: ArrayLike, qd: ArrayLike, foot_accel_bo
 
 def joint_motion(
     robot: Robot, q: ArrayLike, foot_velocity_body: ArrayLike, foot_accel_body: ArrayLike
-) -> tuple[FloatArray, FloatArray, LegChain]:
+) -> tuple[FloatArray, FloatArray, LegChain, FloatArray]:
     """q̇ and q̈ as :func:`joint_rates` and :func:`joint_accelerations` give them, with the legs'
-    forward kinematics.
+    forward kinematics and the aggregate COM, from one pass over the legs' geometry.
 
     Args:
         robot: the robot.
@@ -168,12 +168,13 @@ def joint_motion(
         foot_accel_body: k̈, its acceleration (m/s²), shape ``(..., 6, 3)``.
 
     Returns:
-        q̇ (rad/s) and q̈ (rad/s²), each of shape ``(..., 6, 3)``, and the legs' :class:`LegChain`
-        at q (for :func:`chain_com`).
+        q̇ (rad/s) and q̈ (rad/s²), each of shape ``(..., 6, 3)``, the legs' :class:`LegChain`
+        at q and the aggregate COM C_m from P0 in L0 (m), shape ``(..., 3)``, as
+        :func:`aggregate_com` gives it.
     """
     plane = _LegPlane(robot, q)
     qd = plane.rates(foot_velocity_body)
-    return qd, plane.accelerations(qd, foot_accel_body), plane.chain()
+    return qd, plane.accelerations(qd, foot_accel_body), plane.chain(), plane.com()
 
 
 def feet_in_body(base_position: ArrayLike, base_rotation: ArrayLike, feet: ArrayLike) -> FloatArray:
@@ -247,22 +248,7 @@ def aggregate_com(robot: Robot, q: ArrayLike) -> FloatArray:
     Returns:
         C_m from P0 in L0 (m), shape ``(..., 3)``.
     """
-    return chain_com(robot, leg_chain(robot, q))
-
-
-def chain_com(robot: Robot, chain: LegChain) -> FloatArray:
-    """:func:`aggregate_com` of the legs' forward kinematics.
-
-    Args:
-        robot: the robot.
-        chain: the legs' :class:`LegChain` (from :func:`leg_chain` or :func:`joint_motion`).
-
-    Returns:
-        C_m from P0 in L0 (m), shape ``(..., 3)``.
-    """
-    links = link_coms(robot, chain)  # (..., 6 legs, 3 links, 3)
-    weighted = np.matmul(np.tile(robot.link_masses, 6), links.reshape(*links.shape[:-3], 18, 3))
-    return (robot.body_mass * robot.body_com + weighted) / robot.mass
+    return _LegPlane(robot, q).com()
 
 
 # ---- internals -------------------------------------------------------------------------------
@@ -349,6 +335,31 @@ class _LegPlane:
         points = np.stack([c1 * x - s1 * y + hips[..., 0], s1 * x + c1 * y + hips[..., 1], z + hips[..., 2]], axis=-1)
         frames = _link_frames(self.c1, self.s1, self.pitches)
         return LegChain(points=points, frames=frames, axis_pitch=frames[..., 0, :, 1].copy())
+
+    def com(self) -> FloatArray:
+        """The aggregate COM C_m from P0 in L0 (..., 3) (Eqs. 3.127–3.138): each link's COM is its
+        distal point plus its offset turned by the link's pitch (none for the coxa), summed with
+        the link masses in the coxa frame, then turned by Rz(θ1) and moved to the hip."""
+        robot = self.robot
+        (l1, l2, _), (cc, cf, ct) = robot.link_vectors.transpose(1, 0, 2), robot.link_coms.transpose(1, 0, 2)
+        m1, m2, m3 = robot.link_masses.tolist()
+        (c2, s2), (c23, s23) = self.pitches
+        p2x, p2z = l1[:, 0] + self.r2x, l1[:, 2] + self.r2z  # the femur's distal point P2, coxa frame
+        x = m1 * (l1[:, 0] + cc[:, 0]) + m2 * (p2x + c2 * cf[:, 0] + s2 * cf[:, 2])
+        x = x + m3 * (self.px + c23 * ct[:, 0] + s23 * ct[:, 2])
+        y = m1 * (l1[:, 1] + cc[:, 1]) + m2 * (l1[:, 1] + l2[:, 1] + cf[:, 1]) + m3 * (self.py + ct[:, 1])
+        z = m1 * (l1[:, 2] + cc[:, 2]) + m2 * (p2z + c2 * cf[:, 2] - s2 * cf[:, 0])
+        z = z + m3 * (l1[:, 2] + self.r23z + c23 * ct[:, 2] - s23 * ct[:, 0])
+        hips, leg_mass = robot.hip_array, m1 + m2 + m3
+        legs = np.stack(
+            [
+                (self.c1 * x - self.s1 * y + leg_mass * hips[:, 0]).sum(axis=-1),
+                (self.s1 * x + self.c1 * y + leg_mass * hips[:, 1]).sum(axis=-1),
+                (z + leg_mass * hips[:, 2]).sum(axis=-1),
+            ],
+            axis=-1,
+        )
+        return (robot.body_mass * robot.body_com + legs) / robot.mass
 
     def rates(self, foot_velocity_body: ArrayLike) -> FloatArray:
         """q̇ (rad/s, (..., 6, 3)) for the foot velocity k̇ relative to the hip, L0 (m/s)."""

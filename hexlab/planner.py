@@ -25,7 +25,6 @@ from hexlab.kinematics import (
     LegChain,
     UnreachableFootError,
     aggregate_com,
-    chain_com,
     inverse_kinematics,
     joint_motion,
     leg_chain,
@@ -520,12 +519,11 @@ def plan(scenario: Scenario) -> MotionPlan:
         q = inverse_kinematics(robot, k, times=t)
     except UnreachableFootError as err:
         raise err.with_hint(reach_hint(scenario, err)) from None
-    qd, qdd, chain = joint_motion(robot, q, k_dot, k_ddot)
+    qd, qdd, chain, com_body = joint_motion(robot, q, k_dot, k_ddot)
     warnings += _joint_range_warnings(robot, q, qd, t)
 
     world = terrain.orientation
     base_rot = world @ rot
-    com_body = chain_com(robot, chain)
     base_pos = state.position @ world.T
     motion = MotionPlan(
         scenario=scenario,

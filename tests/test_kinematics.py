@@ -9,7 +9,6 @@ from hexlab.frames import bryant, bryant_rates_matrix, bryant_rates_matrix_dot, 
 from hexlab.kinematics import (
     UnreachableFootError,
     aggregate_com,
-    chain_com,
     feet_in_body,
     foot_positions,
     inverse_kinematics,
@@ -18,6 +17,7 @@ from hexlab.kinematics import (
     joint_rates,
     leg_chain,
     leg_jacobian,
+    link_coms,
     relative_foot_motion,
 )
 from hexlab.robot import SIDE_SIGN, Robot, book_robot
@@ -156,10 +156,19 @@ def test_analytic_rates_and_accelerations_match_finite_differences(robot: Robot,
     q_plus, q_minus = _ik_at(robot, t + h), _ik_at(robot, t - h)
     np.testing.assert_allclose(qd, (q_plus - q_minus) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(qdd, (q_plus - 2 * q + q_minus) / h**2, atol=2e-4)
-    # the planner's single pass gives the same numbers, bit for bit, and the same COM
-    shared_qd, shared_qdd, chain = joint_motion(robot, q, k_d, k_dd)
+    # the planner's single pass gives the same numbers, bit for bit, and the same chain and COM
+    shared_qd, shared_qdd, chain, com = joint_motion(robot, q, k_d, k_dd)
     assert np.array_equal(shared_qd, qd) and np.array_equal(shared_qdd, qdd)
-    assert np.array_equal(chain_com(robot, chain), aggregate_com(robot, q))
+    assert np.array_equal(chain.points, leg_chain(robot, q).points) and np.array_equal(com, aggregate_com(robot, q))
+
+
+def test_aggregate_com_is_the_mass_weighted_link_coms(robot: Robot) -> None:
+    """The COM sums the links in their coxa planes; the second route weights the link COMs of the
+    chain's frames (Eqs. 3.127–3.129) and the trunk's, on random postures."""
+    q = random_joints(np.random.default_rng(5), 100)
+    links = link_coms(robot, leg_chain(robot, q))  # (100, 6, 3 links, 3)
+    weighted = np.einsum("j,nljk->nk", robot.link_masses, links) + robot.body_mass * robot.body_com
+    np.testing.assert_allclose(aggregate_com(robot, q), weighted / robot.mass, rtol=0, atol=1e-15)
 
 
 def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:

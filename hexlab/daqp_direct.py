@@ -4,7 +4,11 @@
 ``info`` dict) than on a force-distribution QP itself: about 6 µs of a 13 µs call. The same C
 function is exported by the ``daqp`` extension module; here it is called through :mod:`ctypes`
 with the problem's arrays given by address, so a batch of problems of one shape (the steps of a
-run with the same stance) is solved with no conversion and no allocation per problem.
+run with the same stance) is solved with no conversion and no allocation per problem. The
+library is opened as a :class:`ctypes.PyDLL`, which keeps the GIL during the call: releasing it
+for a few microseconds gains nothing, and where another thread holds the interpreter (the lab's
+event loop beside a full run) every release queues the solver thread for a switch interval
+(5 ms) before it may go on.
 
 The answers are those of ``daqp.solve`` bit for bit: the same C function on the same arrays with
 the same settings (``daqp_default_settings``, and the proximal weight where given). Only the
@@ -77,7 +81,7 @@ def _library() -> ctypes.CDLL | None:
     if not version("daqp").startswith(LAYOUT_VERSIONS) or daqp.__file__ is None:
         return None
     try:
-        lib = ctypes.CDLL(daqp.__file__)
+        lib = ctypes.PyDLL(daqp.__file__)  # holds the GIL: a few-µs call must not queue for it again
         lib.daqp_quadprog.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         lib.daqp_quadprog.restype = None
         lib.daqp_default_settings.argtypes = [ctypes.c_void_p]

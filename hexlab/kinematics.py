@@ -177,6 +177,27 @@ def joint_motion(
     return qd, plane.accelerations(qd, foot_accel_body), plane.chain(), plane.com()
 
 
+def link_quaternions(q: ArrayLike) -> FloatArray:
+    """Unit quaternions (w, x, y, z), w ≥ 0, of the link frames A^{L0,link}: coxa Rz(θ1), femur
+    Rz(θ1)·Ry(β2) and tibia Rz(θ1)·Ry(β2 + β3), from the half angles (the product of the two
+    elementary quaternions (c_z, 0, 0, s_z)·(c_y, 0, s_y, 0) = (c_z·c_y, −s_z·s_y, c_z·s_y, s_z·c_y)).
+
+    Args:
+        q: joint angles ``[leg, (θ1, β2, β3)]`` (rad), shape ``(..., 6, 3)``.
+
+    Returns:
+        The quaternions, shape ``(..., 6, 3, 4)`` ([leg, link (coxa, femur, tibia), wxyz]).
+    """
+    q = np.asarray(q, dtype=float)
+    cz, sz = np.cos(0.5 * q[..., 0]), np.sin(0.5 * q[..., 0])
+    out = np.zeros(q.shape[:-1] + (3, 4))
+    out[..., 0, 0], out[..., 0, 3] = cz, sz
+    for j, pitch in ((1, q[..., 1]), (2, q[..., 1] + q[..., 2])):
+        cy, sy = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+        out[..., j, 0], out[..., j, 1], out[..., j, 2], out[..., j, 3] = cz * cy, -sz * sy, cz * sy, sz * cy
+    return np.where(out[..., :1] < 0.0, -out, out)
+
+
 def feet_in_body(base_position: ArrayLike, base_rotation: ArrayLike, feet: ArrayLike) -> FloatArray:
     """Foot points of a fixed frame F (G or G0) into L0 from P0: Aᵀ·(r_foot − r_P0).
 

@@ -18,6 +18,7 @@ from hexlab.kinematics import (
     leg_chain,
     leg_jacobian,
     link_coms,
+    link_quaternions,
     relative_foot_motion,
 )
 from hexlab.robot import SIDE_SIGN, Robot, book_robot
@@ -198,6 +199,16 @@ def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:
     above[0] = robot.hip_array[0] + [0.0, 0.001, -0.1]
     with pytest.raises(UnreachableFootError, match=r"leg 1 .*coxa offset"):
         inverse_kinematics(robot, above)
+
+
+def test_link_quaternions_are_the_link_frames() -> None:
+    """From half angles, against Shepperd's method on the chain's frames, at any angles."""
+    from hexlab.frames import matrix_to_quaternion
+
+    q = np.random.default_rng(9).uniform(-np.pi, np.pi, (60, 6, 3))
+    quats = link_quaternions(q)
+    assert np.all(quats[..., 0] >= 0.0)
+    np.testing.assert_allclose(quats, matrix_to_quaternion(leg_chain(book_robot(), q).frames), atol=1e-12)
 
 
 def test_link_frames_are_the_products_of_the_elementary_rotations() -> None:

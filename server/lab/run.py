@@ -48,6 +48,7 @@ from hexlab.errors import (
     VpError,
 )
 from hexlab.frames import matrix_to_quaternion
+from hexlab.kinematics import LegChain, link_quaternions
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result
 from hexlab.robot import JOINT_NAMES, LEG_NAMES
@@ -173,13 +174,18 @@ class RunView:
         )
 
 
+def part_poses(chain: LegChain, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Positions (n, 24, 3) and orientations (n, 24, 4, wxyz) in L0 of the :data:`LINK_PARTS` of
+    legs 1..6 (leg-major) over a run: coxa, femur, tibia and footpad at S_i, P_i1, P_i2 and P_i3,
+    the footpad with the tibia's axes; ``chain`` is the legs' forward kinematics at joint angles
+    ``q`` (n, 6, 3)."""
+    n = len(q)
+    return chain.points.reshape(n, 24, 3), link_quaternions(q)[:, :, [0, 1, 2, 2]].reshape(n, 24, 4)
+
+
 def build_view(scenario: Scenario, motion: MotionPlan) -> RunView:
     """Per-frame arrays of a plan: base pose, link poses in L0, feet, contacts, COM, normals."""
-    n = len(motion.t)
-    chain = motion.legs
-    link_pos = chain.points.reshape(n, 24, 3)
-    rotations = chain.frames[:, :, [0, 1, 2, 2]]  # footpad: the tibia's axes
-    link_wxyz = matrix_to_quaternion(rotations).reshape(n, 24, 4)
+    link_pos, link_wxyz = part_poses(motion.legs, motion.q)
     terrain = motion.terrain
     if scenario.dynamics.friction_frame == "G0":
         normals = np.broadcast_to(np.array([0.0, 0.0, 1.0]), motion.feet.shape).copy()

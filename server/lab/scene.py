@@ -173,16 +173,21 @@ class LabScene:
         self._frame = -1
 
     def _update_binding_labels(self, view: RunView) -> None:
-        """One hidden label per distinct set of binding constraints of the run; a frame shows its own
-        beside the support polygon (labels cannot change their text, so each is made once)."""
+        """Drop the old run's labels of binding constraints: a frame shows the label of its own set
+        beside the support polygon, made the first time a frame needs it (labels cannot change
+        their text, so each is made once per run)."""
         for label in self.binding_labels.values():
             label.remove()
-        texts = [] if view.binding is None else sorted(set(view.binding.tolist()) - {""})
-        self.binding_labels = {
-            text: self.scene.add_label(f"/overlay/binding_{i}", f"binding: {text}", visible=False)
-            for i, text in enumerate(texts)
-        }
+        self.binding_labels = {}
         self._binding_shown = None
+
+    def _binding_label(self, text: str) -> viser.LabelHandle:
+        """The (hidden) label of one set of binding constraints of the run on screen."""
+        label = self.binding_labels.get(text)
+        if label is None:
+            name = f"/overlay/binding_{len(self.binding_labels)}"
+            label = self.binding_labels[text] = self.scene.add_label(name, f"binding: {text}", visible=False)
+        return label
 
     def _update_terrain(self, view: RunView) -> None:
         key = (view.scenario.terrain.model_dump_json(), view.bounds)
@@ -338,8 +343,8 @@ class LabScene:
         text = str(view.binding[k]) if view.binding is not None and d.polygon and len(hull) >= 2 else None
         if text != self._binding_shown and self._binding_shown in self.binding_labels:
             self.binding_labels[self._binding_shown].visible = False
-        if text in self.binding_labels:
-            label = self.binding_labels[text]
+        if text:
+            label = self._binding_label(text)
             label.position = feet[hull].mean(axis=0) + 12 * lift[hull].mean(axis=0)
             label.visible = True
         self._binding_shown = text

@@ -27,13 +27,12 @@ import numpy as np
 import viser
 from numpy.typing import NDArray
 
-from hexlab.frames import matrix_to_quaternion
 from hexlab.kinematics import leg_chain
 from hexlab.meshes import body_meshes, leg_meshes
 from hexlab.results import joint_columns
 from hexlab.robot import book_robot
 from server.lab.legs import LegParts
-from server.lab.run import LEG_CSS, LatestWorker, NoteColor, PlotSpec, RunView, explain
+from server.lab.run import LEG_CSS, LatestWorker, NoteColor, PlotSpec, RunView, explain, part_poses
 
 log = logging.getLogger("hexlab.lab")
 
@@ -66,14 +65,14 @@ class Ghost:
         s = run.series
         n = view.n
         q = np.stack([s[c] for c in joint_columns("vp_q")], axis=1).reshape(n, 6, 3)
-        chain = leg_chain(view.plan.robot, q)
+        link_pos, link_wxyz = part_poses(leg_chain(view.plan.robot, q), q)
         return cls(
             view=view,
             run=run,
             base_pos=np.column_stack([s["vp_base_x"], s["vp_base_y"], s["vp_base_z"]]),
             base_wxyz=np.column_stack([s["vp_base_qw"], s["vp_base_qx"], s["vp_base_qy"], s["vp_base_qz"]]),
-            link_pos=chain.points.reshape(n, 24, 3),
-            link_wxyz=matrix_to_quaternion(chain.frames[:, :, [0, 1, 2, 2]]).reshape(n, 24, 4),
+            link_pos=link_pos,
+            link_wxyz=link_wxyz,
         )
 
     def matches(self, view: RunView | None) -> bool:

@@ -358,29 +358,29 @@ class _LegPlane:
         return LegChain(points=points, frames=frames, axis_pitch=frames[..., 0, :, 1].copy())
 
     def com(self) -> FloatArray:
-        """The aggregate COM C_m from P0 in L0 (..., 3) (Eqs. 3.127–3.138): each link's COM is its
-        distal point plus its offset turned by the link's pitch (none for the coxa), summed with
-        the link masses in the coxa frame, then turned by Rz(θ1) and moved to the hip."""
+        """The aggregate COM C_m from P0 in L0 (..., 3) (Eqs. 3.127–3.138). In the coxa frame the
+        coxa's COM is l1 + c1, the femur's l1 + Ry(β2)·(l2 + c2) and the tibia's
+        l1 + Ry(β2)·l2 + Ry(β2 + β3)·(l3 + c3) (c_j the link's COM offset from its distal point):
+        each leg's first moment of mass is a constant plus the two pitches' cosines and sines times
+        constant moments. It is turned by Rz(θ1) and the hips' moment added."""
         robot = self.robot
-        (l1, l2, _), (cc, cf, ct) = robot.link_vectors.transpose(1, 0, 2), robot.link_coms.transpose(1, 0, 2)
+        l1, l2, l3 = (robot.link_vectors[:, j] for j in range(3))  # (6, 3) each, own frames
+        c1, c2, c3 = (robot.link_coms[:, j] for j in range(3))
         m1, m2, m3 = robot.link_masses.tolist()
-        (c2, s2), (c23, s23) = self.pitches
-        p2x, p2z = l1[:, 0] + self.r2x, l1[:, 2] + self.r2z  # the femur's distal point P2, coxa frame
-        x = m1 * (l1[:, 0] + cc[:, 0]) + m2 * (p2x + c2 * cf[:, 0] + s2 * cf[:, 2])
-        x = x + m3 * (self.px + c23 * ct[:, 0] + s23 * ct[:, 2])
-        y = m1 * (l1[:, 1] + cc[:, 1]) + m2 * (l1[:, 1] + l2[:, 1] + cf[:, 1]) + m3 * (self.py + ct[:, 1])
-        z = m1 * (l1[:, 2] + cc[:, 2]) + m2 * (p2z + c2 * cf[:, 2] - s2 * cf[:, 0])
-        z = z + m3 * (l1[:, 2] + self.r23z + c23 * ct[:, 2] - s23 * ct[:, 0])
-        hips, leg_mass = robot.hip_array, m1 + m2 + m3
+        femur = m2 * (l2 + c2) + m3 * l2  # moments turned by Ry(β2): the femur's and the tibia's lever
+        tibia = m3 * (l3 + c3)  # turned by Ry(β2 + β3)
+        fixed = (m1 + m2 + m3) * l1 + m1 * c1  # the coxa's, and the whole leg's at the coxa's tip
+        fixed[:, 1] += femur[:, 1] + tibia[:, 1]  # pitches keep y
+        (cb, sb), (cbb, sbb) = self.pitches
+        x = fixed[:, 0] + cb * femur[:, 0] + sb * femur[:, 2] + cbb * tibia[:, 0] + sbb * tibia[:, 2]
+        z = fixed[:, 2] + cb * femur[:, 2] - sb * femur[:, 0] + cbb * tibia[:, 2] - sbb * tibia[:, 0]
+        y = fixed[:, 1]
         legs = np.stack(
-            [
-                (self.c1 * x - self.s1 * y + leg_mass * hips[:, 0]).sum(axis=-1),
-                (self.s1 * x + self.c1 * y + leg_mass * hips[:, 1]).sum(axis=-1),
-                (z + leg_mass * hips[:, 2]).sum(axis=-1),
-            ],
+            [(self.c1 * x - self.s1 * y).sum(axis=-1), (self.s1 * x + self.c1 * y).sum(axis=-1), z.sum(axis=-1)],
             axis=-1,
         )
-        return (robot.body_mass * robot.body_com + legs) / robot.mass
+        hips = (m1 + m2 + m3) * robot.hip_array.sum(axis=0)
+        return (robot.body_mass * robot.body_com + hips + legs) / robot.mass
 
     def rates(self, foot_velocity_body: ArrayLike) -> FloatArray:
         """q̇ (rad/s, (..., 6, 3)) for the foot velocity k̇ relative to the hip, L0 (m/s)."""

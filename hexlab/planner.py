@@ -706,8 +706,15 @@ def _foot_path(
     return out
 
 
+def _slips(start: float, end: float, speed: float) -> bool:
+    """Whether a support phase from ``start`` to ``end`` (s) slips at all (book §3.2.5.3)."""
+    return speed != 0.0 and end - start > 1e-9
+
+
 def _slip_offset(time: float, start: float, end: float, speed: float, angle: float, frac: float) -> FloatArray:
     """Slip displacement (G) at ``time`` since the support phase began at ``start``."""
+    if not _slips(start, end, speed):
+        return np.zeros(3)
     return _slip_profile(start, end, speed, frac, angle, np.array([time]))[0][0]
 
 
@@ -716,7 +723,7 @@ def _slip_profile(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Displacement, velocity and acceleration (n, 3) of the book's slip (§3.2.5.3) over one support."""
     direction = np.array([math.cos(angle), math.sin(angle), 0.0])
-    if speed == 0.0 or end - start <= 1e-9:
+    if not _slips(start, end, speed):
         zero = np.zeros((len(times), 3))
         return zero, zero, zero
     ramp = frac * (end - start)
@@ -734,6 +741,9 @@ def _fill_support(
     out: _FootPath, t: FloatArray, hold: FloatArray, start: float, end: float, speed: float, angle: float, frac: float
 ) -> None:
     sel = slice(np.searchsorted(t, start - 1e-12, "left"), np.searchsorted(t, end + 1e-12, "right"))  # t is sorted
+    if not _slips(start, end, speed):  # the foothold itself (+ 0.0, as its sum with a zero offset)
+        out.p[sel], out.v[sel], out.a[sel], out.slip[sel] = hold + 0.0, 0.0, 0.0, 0.0
+        return
     disp, vel, acc = _slip_profile(start, end, speed, frac, angle, t[sel])
     out.p[sel], out.v[sel], out.a[sel], out.slip[sel] = hold + disp, vel, acc, vel
 

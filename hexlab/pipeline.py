@@ -37,7 +37,6 @@ from hexlab.distribution import (
 )
 from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.energy import electrical_power, summarise_power, total_power
-from hexlab.frames import matrix_to_quaternion
 from hexlab.model import RobotModel, build_model
 from hexlab.planner import MotionPlan
 from hexlab.results import joint_columns, leg_columns
@@ -83,7 +82,7 @@ def pinocchio_states(rm: RobotModel, motion: MotionPlan) -> tuple[FloatArray, Fl
     """
     n = len(motion.t)
     rot_t = np.swapaxes(motion.base_rotation, 1, 2)
-    quat = matrix_to_quaternion(motion.base_rotation)  # w, x, y, z
+    quat = motion.base_quaternion  # w, x, y, z
     q = np.zeros((n, rm.model.nq))
     q[:, :3] = motion.base_position
     q[:, 3:7] = quat[:, [1, 2, 3, 0]]

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from hexlab.frames import bryant, bryant_angular_motion, rot_z
+from hexlab.frames import bryant, bryant_angular_motion, matrix_to_quaternion, rot_z
 from hexlab.gait import CycleClock, Gait
 from hexlab.kinematics import (
     LegChain,
@@ -107,6 +107,12 @@ class MotionPlan:
     def cycle_ends(self) -> FloatArray:
         """End time of each gait cycle (s)."""
         return self.gait.clock.ends
+
+    @cached_property
+    def base_quaternion(self) -> FloatArray:
+        """The base orientation A^{G0,L0} of every step as a unit quaternion (w, x, y, z), w ≥ 0,
+        shape (n, 4); computed once for the result's columns, pinocchio's states and the lab."""
+        return matrix_to_quaternion(self.base_rotation)
 
     @cached_property
     def legs(self) -> LegChain:

@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from hexlab.errors import InputError
-from hexlab.frames import matrix_to_quaternion
 from hexlab.pipeline import dynamics_series
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result, joint_columns, json_safe, leg_columns
@@ -93,7 +92,7 @@ def kinematic_series(motion: MotionPlan) -> dict[str, np.ndarray]:
         contact flags (0/1) and the COM in G0 (m).
     """
     n = len(motion.t)
-    quat = matrix_to_quaternion(motion.base_rotation)
+    quat = motion.base_quaternion
     columns: dict[str, np.ndarray] = {"t": motion.t}
     columns.update(zip(("base_x", "base_y", "base_z"), motion.base_position.T))
     columns.update(zip(("base_qw", "base_qx", "base_qy", "base_qz"), quat.T))

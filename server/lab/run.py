@@ -47,7 +47,6 @@ from hexlab.errors import (
     UnreachableFootError,
     VpError,
 )
-from hexlab.frames import matrix_to_quaternion
 from hexlab.kinematics import LegChain, link_quaternions
 from hexlab.planner import MotionPlan, plan
 from hexlab.results import Result
@@ -198,7 +197,7 @@ def build_view(scenario: Scenario, motion: MotionPlan) -> RunView:
         result=None,
         t=np.asarray(motion.t, dtype=float),
         base_pos=np.asarray(motion.base_position, dtype=float),
-        base_wxyz=matrix_to_quaternion(motion.base_rotation),
+        base_wxyz=motion.base_quaternion,
         link_pos=link_pos,
         link_wxyz=link_wxyz,
         feet=np.asarray(motion.feet, dtype=float),

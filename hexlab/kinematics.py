@@ -369,7 +369,7 @@ class _LegPlane:
         m1, m2, m3 = robot.link_masses.tolist()
         femur = m2 * (l2 + c2) + m3 * l2  # moments turned by Ry(β2): the femur's and the tibia's lever
         tibia = m3 * (l3 + c3)  # turned by Ry(β2 + β3)
-        fixed = (m1 + m2 + m3) * l1 + m1 * c1  # the coxa's, and the whole leg's at the coxa's tip
+        fixed = (m1 + m2 + m3) * l1 + m1 * c1  # every link's mass at the coxa's tip P1, and the coxa's offset
         fixed[:, 1] += femur[:, 1] + tibia[:, 1]  # pitches keep y
         (cb, sb), (cbb, sbb) = self.pitches
         x = fixed[:, 0] + cb * femur[:, 0] + sb * femur[:, 2] + cbb * tibia[:, 0] + sbb * tibia[:, 2]

@@ -407,7 +407,9 @@ def contact_arm(
 def moment_map(arm_g: ArrayLike, a_g0g: ArrayLike) -> FloatArray:
     """Contact-moment matrix ``Γ_i = A^{G0G} [r_i^G]× A^{GG0}`` (book Eqs. 4.49, 4.51).
 
-    Then ``T_i^{G0} = Γ_i F_i^{G0}`` = ``(A^{G0G} r_i) × F_i^{G0}``.
+    Then ``T_i^{G0} = Γ_i F_i^{G0}`` = ``(A^{G0G} r_i) × F_i^{G0}``: Γ_i is the skew matrix of
+    the arm turned into G0, which is how it is computed (one rotation of a vector instead of two
+    matrix products).
 
     Args:
         arm_g: r_i in G (= N_i3) components (m), shape ``(..., 3)``.
@@ -417,7 +419,7 @@ def moment_map(arm_g: ArrayLike, a_g0g: ArrayLike) -> FloatArray:
         Γ_i (m), shape ``(..., 3, 3)``.
     """
     rot = np.asarray(a_g0g, dtype=float)
-    return rot @ skew(arm_g) @ np.swapaxes(rot, -1, -2)
+    return skew((rot @ np.asarray(arm_g, dtype=float)[..., None])[..., 0])
 
 
 # --------------------------------------------------------------------------------------------

@@ -166,9 +166,11 @@ def skew(v: ArrayLike) -> FloatArray:
         The matrices, shape ``(..., 3, 3)``.
     """
     v = np.asarray(v, dtype=float)
-    x, y, zc = v[..., 0], v[..., 1], v[..., 2]
-    z = np.zeros_like(x)
-    return _stack([[z, -zc, y], [zc, z, -x], [-y, x, z]])
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -z, y, -x
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = z, -y, x
+    return out
 
 
 def matrix_to_quaternion(r: ArrayLike) -> FloatArray:

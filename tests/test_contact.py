@@ -25,7 +25,7 @@ from hexlab.contact import (
     terrain_basis,
     touchdown_impact,
 )
-from hexlab.frames import quaternion_to_matrix, rot_x, rot_y, rot_z
+from hexlab.frames import quaternion_to_matrix, rot_x, rot_y, rot_z, skew
 
 P = ContactParams()
 D = P.pad_diameter
@@ -352,6 +352,8 @@ def test_moment_map_is_cross_product() -> None:
     assert gamma.shape == (8, 3, 3)
     expected = np.cross(np.einsum("nij,nj->ni", rot, arms), forces)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", gamma, forces), expected, atol=1e-12)
+    # the book's form A^{G0G}·[r]×·A^{GG0} (Eqs. 4.49, 4.51)
+    np.testing.assert_allclose(gamma, rot @ skew(arms) @ np.swapaxes(rot, -1, -2), rtol=0, atol=1e-18)
     bank = rot_x(0.2) @ rot_y(-0.3) @ rot_z(0.1)
     single = moment_map(arms[0], bank) @ forces[0]
     np.testing.assert_allclose(single, np.cross(bank @ arms[0], forces[0]))

@@ -114,7 +114,10 @@ def test_electrical_specific_energy_falls_with_speed_where_the_mechanical_is_fla
     assert fast["distance_m"] == pytest.approx(slow["distance_m"])
     for s in (slow, fast):
         assert s["E_s_el"] == pytest.approx(s["energy_el_J"] / (s["mass_kg"] * 9.81 * s["distance_m"]), rel=1e-12)
-        assert len(s["energy_el_per_cycle_J"]) == 3 and sum(s["energy_el_per_cycle_J"]) <= s["energy_el_J"]
+        # the cycles cover the run but for its end: their sum is at most the total, to rounding
+        assert len(s["energy_el_per_cycle_J"]) == 3 and sum(s["energy_el_per_cycle_J"]) <= s["energy_el_J"] * (
+            1 + 1e-12
+        )
         assert s["P_el_av_W"] > 18 * IDLE + s["P_av_W"] / ETA and s["energy_model"] == "mechanical"
 
 

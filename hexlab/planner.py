@@ -727,11 +727,9 @@ def _slip_offset(time: float, start: float, end: float, speed: float, angle: flo
 def _slip_profile(
     start: float, end: float, speed: float, frac: float, angle: float, times: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Displacement, velocity and acceleration (n, 3) of the book's slip (§3.2.5.3) over one support."""
+    """Displacement, velocity and acceleration (n, 3) of the book's slip (§3.2.5.3) over one
+    support that slips (:func:`_slips`; its callers handle the others without a profile)."""
     direction = np.array([math.cos(angle), math.sin(angle), 0.0])
-    if not _slips(start, end, speed):
-        zero = np.zeros((len(times), 3))
-        return zero, zero, zero
     ramp = frac * (end - start)
     profile = StepSum(t_ref=start)
     profile.add(start, start + ramp, speed)
@@ -833,13 +831,12 @@ def _joint_range_warnings(robot: Robot, q: FloatArray, qd: FloatArray, t: FloatA
     """Warnings where a joint leaves its range or speed limit (:data:`hexlab.robot.JOINT_RANGES_DEG`)."""
     out = []
     limits = robot.joint_limits()
-    outside = np.any((q < limits[..., 0] - 1e-9) | (q > limits[..., 1] + 1e-9), axis=0)  # (6, 3)
+    bad_at = (q < limits[..., 0] - 1e-9) | (q > limits[..., 1] + 1e-9)  # (n, 6, 3)
     fast = np.asarray(np.any(np.abs(qd) > robot.joint_speed_limit, axis=0))
-    for leg, j in zip(*np.nonzero(outside | fast)):  # only the joints that break a limit, in order
+    for leg, j in zip(*np.nonzero(bad_at.any(axis=0) | fast)):  # only the joints that break a limit, in order
         name = JOINT_NAMES[j]
         lo, hi = limits[leg, j]
-        angle = q[:, leg, j]
-        bad = (angle < lo - 1e-9) | (angle > hi + 1e-9)
+        angle, bad = q[:, leg, j], bad_at[:, leg, j]
         if bad.any():
             k = int(np.argmax(bad))
             out.append(

@@ -22,7 +22,11 @@ The child (:func:`main`):
 * ignores SIGINT: a Ctrl-C in the terminal reaches the whole process group, and the server stops
   the lab itself once the REST API and the job runner have stopped;
 * stops the lab cleanly (:meth:`~server.lab.app.LabHandle.stop`) on SIGTERM, and exits at once
-  should that take more than :data:`STOP_TIMEOUT_S`.
+  should that take more than :data:`STOP_TIMEOUT_S`. SIGTERM is blocked in every thread and taken
+  by ``sigwait`` on the main thread, not by a Python signal handler: a handler runs between any
+  two bytecodes of the main thread, and one that set a ``threading.Event`` while that thread
+  held the Event's lock in ``Event.wait`` hung the lab for ever (seen once in CI, on a
+  ``kill -9`` of the server).
 """
 
 from __future__ import annotations
@@ -244,9 +248,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--parent-pid", type=int, required=True)
     parser.add_argument("--ready-fd", type=int, required=True)
     args = parser.parse_args(argv)
-    stop = threading.Event()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # SIGTERM blocked before any thread starts (threads inherit the mask): it waits, pending, for
+    # the sigwait below. A Python handler that set a threading.Event deadlocked when the signal
+    # came while this thread was inside Event.wait, holding the Event's lock.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     if not _die_with_parent(args.parent_pid):
         return 0
     os.nice(LAB_NICE)
@@ -260,8 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         _report(args.ready_fd, {"error": f"{type(err).__name__}: {err}"})
         return 1
     _report(args.ready_fd, {"url": handle.url})
-    while not stop.wait(1.0):
-        pass
+    signal.sigwait({signal.SIGTERM})
     watchdog = threading.Timer(STOP_TIMEOUT_S, os._exit, (1,))
     watchdog.daemon = True
     watchdog.start()

@@ -128,3 +128,37 @@ def test_a_lab_that_dies_is_started_again_on_its_port_and_health_says_so(tmp_pat
         assert sigkill_server_alone(proc) == [], "the restarted lab outlived the server"
     finally:
         _kill(proc)
+
+
+def _blocked_signals(pid: int) -> list[int]:
+    """For each thread of process ``pid`` but its main thread, its blocked-signal mask (``SigBlk``
+    in /proc). The main thread is left out: while it waits in ``sigwait`` the kernel unblocks the
+    signals it waits for."""
+    masks = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        if task.name == str(pid):
+            continue
+        for line in (task / "status").read_text().splitlines():
+            if line.startswith("SigBlk:"):
+                masks.append(int(line.split()[1], 16))
+    return masks
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_lab_takes_sigterm_by_sigwait_in_every_thread_and_stops_with_status_0() -> None:
+    """SIGTERM is blocked in all the lab's threads (so no Python handler can run in the middle of
+    the main thread's code, where one that set an Event once hung the lab for ever) and taken
+    by ``sigwait``: the lab stops cleanly, status 0, well within its stop timeout."""
+    from server.lab_process import STOP_TIMEOUT_S, start_lab_process
+
+    lab = start_lab_process("127.0.0.1", 0, "http://127.0.0.1:8000/api/v1")
+    try:
+        assert httpx.get(lab.url, timeout=10).status_code == 200
+        masks = _blocked_signals(lab.pid)
+        assert masks  # viser's event loop, playback, ...
+        assert all(mask & (1 << (signal.SIGTERM - 1)) for mask in masks), [hex(m) for m in masks]
+        lab.proc.terminate()
+        assert lab.proc.wait(STOP_TIMEOUT_S + 5) == 0
+    finally:
+        lab.stop()

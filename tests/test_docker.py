@@ -10,6 +10,7 @@ the first run on a machine pays for them. Timings go to ``test-output/docker-tim
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -147,6 +148,34 @@ def stack() -> Iterator[Stack]:
         handle("down", "--volumes", "--remove-orphans", timeout=120, check=False)
         OUTPUT.mkdir(exist_ok=True)
         (OUTPUT / "docker-timings.json").write_text(json.dumps({"base": base, **handle.timings}, indent=2) + "\n")
+
+
+SOLVER_DEFINED = {"mu_required_cone_max": 1e-5}
+"""Keys that an iterative solver defines only to its tolerance, with the relative tolerance they
+are compared to: μ* in the exact cone is Clarabel's (interior point, gaps 1e-8), which inputs one
+unit in the last place apart move by up to 1.2e-7 relative (seen)."""
+
+
+def _same_rows(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
+    """Where two job tables differ: rows, keys and values, floats to 1e-12 (relative or absolute),
+    those of :data:`SOLVER_DEFINED` to their tolerance. Not bit for bit: OpenBLAS picks its kernel
+    per process (the host may force one with ``OPENBLAS_CORETYPE``, which the containers do not
+    inherit: Haswell here, SkylakeX there), and two kernels sum a matrix product in different
+    orders, a unit in the last place (seen: 8.7e-19 in a QP's linear term, 1e-16 in the table)."""
+
+    def same(key: str, x: Any, y: Any) -> bool:
+        if isinstance(x, float) and isinstance(y, float):
+            return math.isclose(x, y, rel_tol=SOLVER_DEFINED.get(key, 1e-12), abs_tol=1e-12)
+        return type(x) is type(y) and x == y
+
+    if len(a) != len(b):
+        return [f"{len(a)} rows against {len(b)}"]
+    return [
+        f"row {i} {key}: {r.get(key)!r} against {s.get(key)!r}"
+        for i, (r, s) in enumerate(zip(a, b))
+        for key in sorted(r.keys() | s.keys())
+        if key not in r or key not in s or not same(key, r[key], s[key])
+    ]
 
 
 def _wait_job(api: str, job_id: str, timeout: float = 120) -> dict[str, Any]:
@@ -291,7 +320,8 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
         item = httpx.get(f"{cluster.api}/jobs/{job['id']}/items/11", params={"format": "parquet"}, timeout=30)
         assert item.status_code == 200 and len(item.content) > 1000
 
-        # the same job on a local pool (this machine, the same locked wheels) gives the same table, point for point
+        # the same job on a local pool (this machine, the same locked wheels) gives the same table,
+        # point for point, to the last bits that the BLAS kernel may set (_same_rows)
         from fastapi.testclient import TestClient
 
         from server.rest.api import create_app
@@ -304,7 +334,8 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
             again = c.post(f"{API}/jobs", json=body).json()
             while c.get(f"{API}/jobs/{again['id']}").json()["state"] in ("queued", "running"):
                 time.sleep(0.1)
-            assert c.get(f"{API}/jobs/{again['id']}/results").json()["rows"] == rows
+            local = c.get(f"{API}/jobs/{again['id']}/results").json()["rows"]
+            assert _same_rows(local, rows) == []
         logs = cluster("logs", "--no-color", "lab").stdout
         assert "Traceback" not in logs, logs[-3000:]
     finally:

@@ -249,9 +249,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ready-fd", type=int, required=True)
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # SIGTERM blocked before any thread starts (threads inherit the mask): it waits, pending, for
-    # the sigwait below. A Python handler that set a threading.Event deadlocked when the signal
-    # came while this thread was inside Event.wait, holding the Event's lock.
+    # blocked before any thread starts (threads inherit the mask), taken by the sigwait below;
+    # why not a handler: the module's docstring
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     if not _die_with_parent(args.parent_pid):
         return 0

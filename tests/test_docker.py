@@ -25,6 +25,7 @@ import pytest
 
 from tests.servers import free_port
 from tests.test_browser import ARGS, CHROMIUM
+from tests.test_performance_reference import PORTABLE
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "test-output"
@@ -150,13 +151,14 @@ def stack() -> Iterator[Stack]:
         (OUTPUT / "docker-timings.json").write_text(json.dumps({"base": base, **handle.timings}, indent=2) + "\n")
 
 
-SOLVER_DEFINED = {"mu_required_cone_max": 1e-5}
+SOLVER_DEFINED = {"mu_required_cone_max": PORTABLE[1]}
 """Keys that an iterative solver defines only to its tolerance, with the relative tolerance they
-are compared to: μ* in the exact cone is Clarabel's (interior point, gaps 1e-8), which inputs one
-unit in the last place apart move by up to 1.2e-7 relative (seen)."""
+are compared to (the performance reference's for solver-limited runs): μ* in the exact cone is
+Clarabel's (interior point, gaps 1e-8), which inputs one unit in the last place apart move by up
+to 1.2e-7 relative (seen)."""
 
 
-def _same_rows(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
+def _row_differences(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> list[str]:
     """Where two job tables differ: rows, keys and values, floats to 1e-12 (relative or absolute),
     those of :data:`SOLVER_DEFINED` to their tolerance. Not bit for bit: OpenBLAS picks its kernel
     per process (the host may force one with ``OPENBLAS_CORETYPE``, which the containers do not
@@ -321,7 +323,7 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
         assert item.status_code == 200 and len(item.content) > 1000
 
         # the same job on a local pool (this machine, the same locked wheels) gives the same table,
-        # point for point, to the last bits that the BLAS kernel may set (_same_rows)
+        # point for point, to the last bits that the BLAS kernel may set (_row_differences)
         from fastapi.testclient import TestClient
 
         from server.rest.api import create_app
@@ -335,7 +337,7 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
             while c.get(f"{API}/jobs/{again['id']}").json()["state"] in ("queued", "running"):
                 time.sleep(0.1)
             local = c.get(f"{API}/jobs/{again['id']}/results").json()["rows"]
-            assert _same_rows(local, rows) == []
+            assert _row_differences(local, rows) == []
         logs = cluster("logs", "--no-color", "lab").stdout
         assert "Traceback" not in logs, logs[-3000:]
     finally:

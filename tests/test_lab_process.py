@@ -149,7 +149,7 @@ def _blocked_signals(pid: int) -> list[int]:
 def test_the_lab_takes_sigterm_by_sigwait_in_every_thread_and_stops_with_status_0() -> None:
     """SIGTERM is blocked in all the lab's threads (so no Python handler can run in the middle of
     the main thread's code, where one that set an Event once hung the lab for ever) and taken
-    by ``sigwait``: the lab stops cleanly, status 0, well within its stop timeout."""
+    by ``sigwait``: the lab stops cleanly, status 0 (the stop watchdog's exit would be 1)."""
     from server.lab_process import STOP_TIMEOUT_S, start_lab_process
 
     lab = start_lab_process("127.0.0.1", 0, "http://127.0.0.1:8000/api/v1")

@@ -91,6 +91,7 @@ class InverseDynamics:
         own = np.concatenate([np.broadcast_to(np.arange(6), (6, 6)), self.joint_rows], axis=1)  # (6, 9)
         row = np.arange(6)[None, :, None]
         self._own_columns = (row * self.model.nv + own[:, None, :]).reshape(-1)
+        self._weight = sum(inertia.mass for inertia in self.model.inertias) * self.model.gravity.linear  # m·g (N)
 
     def step(
         self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray, feet: FloatArray | None = None
@@ -117,9 +118,10 @@ class InverseDynamics:
     def steps(
         self, q: FloatArray, v: FloatArray, a: FloatArray, gammas: FloatArray, feet: FloatArray | None = None
     ) -> AffineRun:
-        """:meth:`step` of every time step of a run: pinocchio per step (one kinematic pass, the
-        joint Jacobians, the centroidal terms, RNEA), the foot maps K of all steps at once from the
-        joints' Jacobians at the world origin, each foot's wrench moved there.
+        """:meth:`step` of every time step of a run: pinocchio per step (the joint Jacobians with
+        their kinematic pass, RNEA, the centroidal momentum from RNEA's link velocities), then for
+        all steps at once the centroidal momentum's rate from RNEA's base rows and the foot maps K
+        from the joints' Jacobians at the world origin, each foot's wrench moved there.
 
         Args:
             q: configurations (n, nq), as :meth:`step`'s.
@@ -136,15 +138,13 @@ class InverseDynamics:
         n = len(q)
         rnea = np.empty((n, model.nv))
         jacobians = np.empty((n, 6, model.nv))
-        com, centroidal, rate = np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6))
-        for k in range(n):  # one kinematic pass serves the Jacobians and the centroidal momenta
-            qk, vk, ak = q[k], v[k], a[k]
-            pin.forwardKinematics(model, data, qk, vk, ak)
-            pin.computeJointJacobians(model, data)
-            jacobians[k] = data.J  # every joint's column, world axes at the world origin
-            rate[k] = pin.computeCentroidalMomentumTimeVariation(model, data).vector
-            com[k], centroidal[k] = data.com[0], data.hg.vector
-            rnea[k] = pin.rnea(model, data, qk, vk, ak)
+        com, centroidal = np.empty((n, 3)), np.empty((n, 6))
+        for k in range(n):  # three passes: the kinematics with the Jacobians, RNEA, the centroidal momentum
+            qk = q[k]
+            jacobians[k] = pin.computeJointJacobians(model, data, qk)  # every joint's column, world axes at the origin
+            rnea[k] = pin.rnea(model, data, qk, v[k], a[k])
+            centroidal[k] = pin.computeCentroidalMomentum(model, data).vector  # from RNEA's link velocities
+            com[k] = data.com[0]
         own = np.take(jacobians.reshape(n, -1), self._own_columns, axis=1).reshape(n, 6, 6, 9)
         # the ground wrench of foot i moved from P_i3 to the origin: moment (Γ_i + [r_i]×)·F
         feet = self._feet(q) if feet is None else feet
@@ -156,8 +156,22 @@ class InverseDynamics:
             b_base=rnea[:, :6],
             com=com,
             centroidal=centroidal,
-            centroidal_rate=rate,
+            centroidal_rate=self._centroidal_rate(q, rnea[:, :6], com),
         )
+
+    def _centroidal_rate(self, q: FloatArray, base: FloatArray, com: FloatArray) -> FloatArray:
+        """ḣ_G = (ṗ, k̇_G) (n, 6), N and N·m, world axes about the COM, from RNEA's base rows.
+
+        The base rows ``base`` (n, 6) are the wrench (force, moment about the base origin P0, body
+        axes) that the floating base would need to move as planned against gravity: the whole
+        system's Newton–Euler balance (book §4.1) gives ``ṗ = R·f + m·g`` and, gravity acting at
+        the COM, ``k̇_G = R·n + (P0 − G) × R·f``; pinocchio's
+        ``computeCentroidalMomentumTimeVariation`` gives the same to rounding (tests/test_dynamics.py).
+        """
+        rotation = quaternion_to_matrix(q[:, [6, 3, 4, 5]])  # pinocchio's (x, y, z, w) → (w, x, y, z)
+        force = np.einsum("nij,nj->ni", rotation, base[:, :3])
+        moment = np.einsum("nij,nj->ni", rotation, base[:, 3:]) + np.cross(q[:, :3] - com, force)
+        return np.concatenate([force + self._weight, moment], axis=1)
 
     def _feet(self, q: FloatArray) -> FloatArray:
         """The foot points P_i3 in G0 (n, 6, 3), m, of configurations ``q`` (n, nq): the legs'

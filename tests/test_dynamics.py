@@ -63,6 +63,30 @@ def test_the_run_s_foot_maps_are_those_of_pinocchio_s_foot_frame_jacobians() -> 
         np.testing.assert_allclose(run.V[k], pin.rnea(rm.model, data, q[k], v[k], a[k])[rm.v_index], atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["turning-left", "bank-crab"])
+def test_the_run_s_centroidal_terms_are_pinocchio_s_from_a_full_kinematic_pass(name: str) -> None:
+    """InverseDynamics.steps reads the centroidal momentum after RNEA (its link velocities) and
+    makes its rate from RNEA's base rows (the whole system's Newton–Euler balance); the second
+    route is pinocchio's documented one, ``forwardKinematics(q, v, a)`` then
+    ``computeCentroidalMomentumTimeVariation``, on a turning run (the trunk yaws) and a crab run
+    on a bank."""
+    from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
+
+    motion = plan(presets.load(name))
+    rm = robot_model(motion.robot)
+    q, v, a = pinocchio_states(rm, motion)
+    run = InverseDynamics(rm).steps(q, v, a, foot_geometry(motion, contact_params(motion))[0])
+    data = rm.model.createData()
+    for k in range(0, len(q), 5):
+        pin.forwardKinematics(rm.model, data, q[k], v[k], a[k])
+        rate = pin.computeCentroidalMomentumTimeVariation(rm.model, data).vector
+        np.testing.assert_allclose(run.com[k], data.com[0], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(run.centroidal[k], data.hg.vector, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.centroidal_rate[k], rate, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(run.b_base[k], pin.rnea(rm.model, data, q[k], v[k], a[k])[:6], atol=1e-12)
+    assert np.ptp(run.centroidal_rate[:, 3:], axis=0).max() > 0.01  # the rates move: the check is not of zeros
+
+
 def test_static_stance_balances_the_weight_and_matches_gravity_torques(robot: Robot, robot_model: RobotModel) -> None:
     config, _ = _standing(robot, robot_model)
     zero = np.zeros(robot_model.model.nv)

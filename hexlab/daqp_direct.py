@@ -11,7 +11,7 @@ event loop beside a full run) every release queues the solver thread for a switc
 (5 ms) before it may go on.
 
 The answers are those of ``daqp.solve`` bit for bit: the same C function on the same arrays with
-the same settings (``daqp_default_settings``, and the proximal weight where given). Only the
+the same settings (``daqp_default_settings``, and the proximal weight and tolerance where given). Only the
 layout of daqp's problem and result structs is assumed (unchanged from 0.9 to 0.11); for any
 other daqp version, or where the library cannot be opened, :class:`Batch` calls ``daqp.solve``
 instead, with the same results.
@@ -33,12 +33,15 @@ FloatArray = NDArray[np.float64]
 
 LAYOUT_VERSIONS = ("0.9.", "0.10.", "0.11.")
 """daqp releases whose ``DAQPProblem`` and ``DAQPResult`` structs are the ones declared here (read
-from the sources of 0.9.1 and 0.11.0, where they are the same, as is the offset of ``eps_prox``;
+from the sources of 0.9.1 and 0.11.0, where they are the same, as are the offsets of ``eps_prox``
+and ``eta_prox``;
 ``DAQPSettings`` grew at its end between them, which the settings buffer's size allows for)."""
 _SETTINGS_BYTES = 512
 """Room for daqp's ``DAQPSettings`` (136 bytes in 0.11), filled by ``daqp_default_settings``."""
 _EPS_PROX_OFFSET = 56
-"""Byte offset of ``eps_prox`` in ``DAQPSettings``: five doubles, two ints, one double before it."""
+"""Byte offset of ``eps_prox`` in ``DAQPSettings``: five doubles, two ints, one double before it;
+``eta_prox``, the double after it, follows at 64."""
+_ETA_PROX_OFFSET = 64
 
 
 class _Problem(ctypes.Structure):
@@ -96,13 +99,15 @@ DIRECT = _LIB is not None
 """Whether :class:`Batch` calls daqp's C function directly (else through ``daqp.solve``)."""
 
 
-def _settings(eps_prox: float | None) -> ctypes.Array[ctypes.c_char]:
-    """daqp's default settings, with the proximal weight ``eps_prox`` where given."""
+def _settings(eps_prox: float | None, eta_prox: float | None) -> ctypes.Array[ctypes.c_char]:
+    """daqp's default settings, with the proximal weight ``eps_prox`` and the proximal
+    iterations' tolerance ``eta_prox`` where given."""
     assert _LIB is not None
     settings = ctypes.create_string_buffer(_SETTINGS_BYTES)
     _LIB.daqp_default_settings(settings)
-    if eps_prox is not None:
-        ctypes.c_double.from_buffer(settings, _EPS_PROX_OFFSET).value = eps_prox
+    for value, offset in ((eps_prox, _EPS_PROX_OFFSET), (eta_prox, _ETA_PROX_OFFSET)):
+        if value is not None:
+            ctypes.c_double.from_buffer(settings, offset).value = value
     return settings
 
 
@@ -127,6 +132,7 @@ class Batch:
         lower: the lower bounds (count, r) (−1e30 where none; equal to upper on equalities).
         sense: the kind of each row (r,) int32: 0 inequality, 5 equality.
         eps_prox: daqp's proximal weight (positive for an LP), else daqp's default.
+        eta_prox: daqp's tolerance on the progress of its proximal iterations, else its default.
 
     The arrays are read at each :meth:`solve`, not copied: rows written between solves are
     those solved. daqp's problem and result structs of all ``count`` problems are made once, in
@@ -150,12 +156,13 @@ class Batch:
         lower: FloatArray,
         sense: NDArray[np.int32],
         eps_prox: float | None = None,
+        eta_prox: float | None = None,
     ) -> None:
         count, rows, n = A.shape
         self.x = np.empty((count, n))
         self.lam = np.empty((count, rows))
         self._arrays = (H, f, A, upper, lower, sense)
-        self._eps_prox = eps_prox
+        self._prox = {name: v for name, v in {"eps_prox": eps_prox, "eta_prox": eta_prox}.items() if v is not None}
         if _LIB is None:
             return
         if sense.dtype != np.int32 or not sense.flags.c_contiguous or sense.shape != (rows,):
@@ -167,7 +174,7 @@ class Batch:
         results = np.zeros(count, dtype=_RESULT_DTYPE)
         results["x"], results["lam"] = _addresses(self.x, 1, count), _addresses(self.lam, 1, count)
         self._problems, self._results, self._exitflags = problems, results, results["exitflag"]
-        self._settings = _settings(eps_prox)
+        self._settings = _settings(eps_prox, eta_prox)
         self._problem0, self._result0 = problems.ctypes.data, results.ctypes.data
         self._quadprog = _LIB.daqp_quadprog
 
@@ -182,9 +189,8 @@ class Batch:
         """
         if _LIB is None:
             H, f, A, upper, lower, sense = self._arrays
-            settings = {} if self._eps_prox is None else {"eps_prox": self._eps_prox}
             x, _, exitflag, info = daqp.solve(
-                H[i] if H.ndim == 3 else H, f[i] if f.ndim == 2 else f, A[i], upper[i], lower[i], sense, **settings
+                H[i] if H.ndim == 3 else H, f[i] if f.ndim == 2 else f, A[i], upper[i], lower[i], sense, **self._prox
             )
             self.x[i], self.lam[i] = x, info["lam"]
             return int(exitflag)

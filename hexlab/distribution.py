@@ -60,6 +60,11 @@ LP_PROX = 1e-3
 an LP by proximal-point iterations, each a strictly convex QP, and ends on an exact vertex of the
 optimal face. (A tiny ridge ``εI`` in its place biased μ* by up to 1e-6 and let one unit in the last
 place of the inputs move it by as much: daqp's dual of a QP with Hessian ``εI`` is scaled by 1/ε.)"""
+LP_PROX_TOLERANCE = 1e-12
+"""daqp's ``eta_prox`` on the μ* programs: its proximal iterations stop once an iteration improves
+the objective by less. At daqp's default (1e-6) they stopped, on some steps of rough ground, with
+t = −5e-11 where the program's optimum is −6.9e-7 (HiGHS and Clarabel agree), which ended the
+iteration with μ* 7e-7 above the least."""
 LP_RIDGE = 1e-10
 """Ridge of the μ* programs for the other qpsolvers solvers, some of which need P positive definite."""
 MU_ITERATIONS = 60
@@ -626,7 +631,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     free = len(program.upper[0]) - len(static) * sides
     q = np.zeros(n + 1)
     q[n] = 1.0
-    lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, eps_prox=LP_PROX)
+    lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, linear=True)
     loads = np.matmul(batch.load_rows[rows], start[..., None])[..., 0]
     ratios = partial(_pyramid_ratios, batch.static, sides, batch.kappa)
     lam, scale = ratios(batch.load_floor[rows], start, loads)
@@ -825,7 +830,7 @@ class _FractionalProgram:
             step.friction_rows(lam, out=friction[:, :n])
             friction[:, n].reshape(len(step.static), -1)[:] = -scale[:, None]
             program.upper[free - 1] = lam + 1.0
-            solved = _daqp(self.P, self.q, *program, eps_prox=LP_PROX)
+            solved = _daqp(self.P, self.q, *program, linear=True)
         elif step.sides is None:
             self.h[-1] = lam + 1.0
             cones = np.concatenate([step.cone_rows(lam), np.zeros((len(step.static), 3, 1))], axis=2)
@@ -949,13 +954,13 @@ def _daqp(
     lower: FloatArray,
     sense: NDArray[np.int32],
     equalities: int,
-    eps_prox: float | None = None,
+    linear: bool = False,
 ) -> _Solved | None:
     """daqp on ``lower ≤ matrix·x ≤ upper``, the first ``equalities`` rows equalities (sense 5)
     and the others ``≤ upper`` (lower −1e30); Clarabel decides where daqp fails without proving
-    infeasibility. ``eps_prox``: daqp's proximal weight (needed where P is singular, e.g. zero).
-    The duals returned are those of the inequality rows."""
-    settings = {} if eps_prox is None else {"eps_prox": eps_prox}
+    infeasibility. ``linear``: an LP (P zero), solved by proximal points (:data:`LP_PROX`,
+    :data:`LP_PROX_TOLERANCE`). The duals returned are those of the inequality rows."""
+    settings = {"eps_prox": LP_PROX, "eta_prox": LP_PROX_TOLERANCE} if linear else {}
     x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense, **settings)
     return _daqp_answer(int(exitflag), x, info["lam"], P, q, matrix, upper, equalities)
 
@@ -993,9 +998,10 @@ class _DaqpBatch:
     ``qp.x`` and ``qp.lam``); the rows are read at each solve, so rows rewritten between solves
     are those solved."""
 
-    def __init__(self, P: FloatArray, q: FloatArray, problem: _DaqpProblem, eps_prox: float | None = None) -> None:
+    def __init__(self, P: FloatArray, q: FloatArray, problem: _DaqpProblem, linear: bool = False) -> None:
         self.P, self.q, self.problem = P, q, problem
-        self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, eps_prox)
+        prox = (LP_PROX, LP_PROX_TOLERANCE) if linear else (None, None)
+        self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, *prox)
 
     def solve_all(self, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Problems ``rows``, in order: their primal solutions (len(rows), n), the duals of their

@@ -9,7 +9,7 @@ import pytest
 
 from hexlab import presets
 from hexlab.contact import friction_face_directions, terrain_basis
-from hexlab.distribution import FootConstraints, distribute, required_mu
+from hexlab.distribution import MU_TOLERANCE, FootConstraints, distribute, required_mu
 from hexlab.dynamics import AffineTorques, InverseDynamics
 from hexlab.frames import rot_x
 from hexlab.kinematics import inverse_kinematics
@@ -100,14 +100,20 @@ def _feasible_by_highs(
     return bool(found.status == 0)
 
 
-@pytest.mark.parametrize("preset, model", [("bank-crab", "pyramid4"), ("slope-up", "pyramid8")])
+@pytest.mark.parametrize(
+    "preset, model, every",
+    [("bank-crab", "pyramid4", 10), ("slope-up", "pyramid8", 10), ("rough-ground", "pyramid4", 1)],
+)
 def test_required_mu_of_a_run_is_the_threshold_found_by_highs(
-    preset: str, model: str, monkeypatch: pytest.MonkeyPatch
+    preset: str, model: str, every: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """μ* of every tenth step of a dynamic run is exact: the step is feasible at μ*·(1 + 1e-9)
-    and not at μ*·(1 − 1e-8) (1e-7 N of friction), decided by another LP solver. (μ* was once
-    biased upward by up to 2e-6: its programs carried a ridge of 1e-10·I that daqp's dual scales
-    by 1e10.) And one unit in the last place of the balance moves μ* by less than 1e-12."""
+    """μ* of every tenth step of a dynamic run (every step on rough ground) is exact: the step is
+    feasible at μ*·(1 + 1e-9) and not at μ*·(1 − 1e-8) less twice the iteration's tolerance
+    (about 1e-7 N of friction), decided by another LP solver. (μ* was once biased upward by up
+    to 2e-6: its programs carried a ridge of 1e-10·I that daqp's dual scales by 1e10; and by up
+    to 7e-7 on rough ground while daqp's proximal iterations stopped at its default progress
+    tolerance, short of the programs' optima.) And one unit in the last place of the balance
+    moves μ* by less than 1e-12."""
     import hexlab.pipeline
 
     calls: list[tuple] = []
@@ -123,11 +129,11 @@ def test_required_mu_of_a_run_is_the_threshold_found_by_highs(
     monkeypatch.setattr(hexlab.pipeline, "distribute_run", recording)
     simulate(presets.load(preset).with_overrides({"dynamics.friction_model": model}))
     checked = 0
-    for affine, stance, feet, limit, need, start in calls[::10]:
+    for affine, stance, feet, limit, need, start in calls[::every]:
         if not np.isfinite(need) or need < 1e-3 or feet.slip_rows is not None:
             continue
         assert _feasible_by_highs(affine, stance, feet, limit, need * (1 + 1e-9))
-        assert not _feasible_by_highs(affine, stance, feet, limit, need * (1 - 1e-8))
+        assert not _feasible_by_highs(affine, stance, feet, limit, need * (1 - 1e-8) - 2 * MU_TOLERANCE)
         nudged = dataclasses.replace(affine, b_base=affine.b_base * (1 + 2.3e-16))
         assert required_mu(nudged, stance, feet, limit, start=start).mu == pytest.approx(need, abs=1e-12)
         checked += 1

@@ -5,10 +5,13 @@ Run with ``make bench`` (or ``python -m bench.pipeline_bench [--rounds 5]``). Pr
 (tripod-flat, and the DF 3/4 crab bank-crab), the stage medians in µs per step and the ratio of
 the whole dynamic run to the floor, per round: min, median and max over the rounds. The floor of
 a step is one bare ``pinocchio.rnea`` at its state plus one bare ``daqp.solve`` of the step's own
-stated QP (the same shape and data the distribution solves first); a second floor calls daqp's C
-function directly (:mod:`hexlab.daqp_direct`, as the pipeline does) instead of ``daqp.solve``,
-and the ratio is given against both. Then the kinematics-only run
-in µs per step and the batch throughput: three-cycle tripod-flat scenarios per second per core.
+stated QP in full (its balance and slip rows as equalities, then its inequalities: the problem
+the distribution solves first); a second floor calls daqp's C function directly
+(:mod:`hexlab.daqp_direct`, as the pipeline does) instead of ``daqp.solve``, and a third solves,
+that way, the same QP as the pipeline hands it to daqp, in the coordinates of the forces that meet
+the equalities (the strictest floor). The ratio is given against all three. Then the
+kinematics-only run in µs per step and the batch throughput: three-cycle tripod-flat scenarios
+per second per core.
 
 Times are CPU time of this process (``time.process_time``), which the other processes on a
 shared machine disturb less than wall time; the ratios are what to compare between machines.
@@ -28,7 +31,7 @@ import pinocchio as pin
 
 from hexlab import daqp_direct, presets
 from hexlab.contact import terrain_basis
-from hexlab.distribution import FootConstraints, distribute, distribute_run
+from hexlab.distribution import FootConstraints, _steps, distribute_run
 from hexlab.dynamics import InverseDynamics
 from hexlab.kinematics import inverse_kinematics, joint_accelerations, joint_rates, relative_foot_motion
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
@@ -51,25 +54,33 @@ def _cpu_us(fn: Callable[[], object], per: int, repeats: int = REPEATS) -> float
     return statistics.median(samples) / per * 1e6
 
 
-def _stated_qps(steps: list[Any], contact: np.ndarray, feet: list[FootConstraints], limit: float) -> list[tuple]:
-    """The arguments of the first daqp solve of each step's distribution (its stated QP)."""
-    found: list[tuple] = []
-    solve = daqp.solve
+def _stated_qp(step: Any, mu: float) -> tuple[np.ndarray, ...]:
+    """A step's stated QP as daqp takes it in full (H, f, A, upper, lower, sense): the balance and
+    slip rows as equalities, then ``F·n ≥ 0``, the torque limits and the friction faces at μ. (The
+    distribution solves the same problem in the coordinates of the forces that meet the
+    equalities, :func:`_reduced_qp`.)"""
+    g_tau, h_tau = step.torque_rows()
+    rhs = np.concatenate([step.b, np.zeros(len(step.slip))])
+    rows = np.vstack([step.A, step.slip, -step.normals, g_tau, step.friction_rows(mu)])
+    upper = np.concatenate([rhs, np.zeros(len(step.legs)), h_tau, np.zeros(len(step.static) * step.sides)])
+    lower = np.concatenate([rhs, np.full(len(upper) - len(rhs), -1e30)])
+    sense = np.zeros(len(upper), dtype=np.int32)
+    sense[: len(rhs)] = 5
+    return (*step.objective(), rows, upper, lower, sense)
 
-    def capture(*args: Any, **settings: Any) -> Any:
-        if len(found) == current[0]:
-            found.append(tuple(np.array(a, copy=True) for a in args))
-        return solve(*args, **settings)
 
-    current = [0]
-    daqp.solve = capture
-    try:
-        for k, step in enumerate(steps):
-            current[0] = k
-            distribute(step, contact[k], feet[k], limit)
-    finally:
-        daqp.solve = solve
-    return found
+def _reduced_qp(step: Any) -> tuple[np.ndarray, ...]:
+    """The same QP as the distribution hands it to daqp: in the coordinates of the forces that
+    meet the equalities, inequality rows only."""
+    reduced = step.reduced
+    return (reduced.hessian, reduced.linear, *reduced.stated[:4])
+
+
+def _one_problem(
+    H: np.ndarray, f: np.ndarray, A: np.ndarray, upper: np.ndarray, lower: np.ndarray, sense: np.ndarray
+) -> daqp_direct.Batch:
+    """One QP for daqp's C function, called directly (:class:`hexlab.daqp_direct.Batch`)."""
+    return daqp_direct.Batch(H, f, A[None], upper[None], lower[None], sense)
 
 
 def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
@@ -87,7 +98,10 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
         bases = np.broadcast_to(terrain_basis(np.array([0.0, 0.0, 1.0])), (n, 6, 3, 3))
     feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model=scenario.dynamics.friction_model) for k in range(n)]
     steps = dyn.steps(q, v, a, gammas, motion.feet)
-    qps = _stated_qps(steps, motion.contact, feet, motion.robot.torque_limit)
+    limit = motion.robot.torque_limit
+    built = _steps(steps, motion.contact, feet, limit)
+    qps = [_stated_qp(step, motion.terrain.mu) for step in built]
+    reduced_qps = [_reduced_qp(step) for step in built]
 
     rot = motion.base_rotation
     rel = motion.feet - motion.base_position[:, None]
@@ -123,12 +137,17 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
             pin.rnea(rm.model, data, q[k], v[k], a[k])
             daqp.solve(*qps[k])
 
-    direct = [daqp_direct.Batch(*(np.asarray(x)[None] for x in qp[:5]), qp[5]) for qp in qps]
+    direct, reduced = [_one_problem(*qp) for qp in qps], [_one_problem(*qp) for qp in reduced_qps]
 
     def floor_direct() -> None:
         for k in range(n):
             pin.rnea(rm.model, data, q[k], v[k], a[k])
             direct[k].solve(0)
+
+    def floor_reduced() -> None:
+        for k in range(n):
+            pin.rnea(rm.model, data, q[k], v[k], a[k])
+            reduced[k].solve(0)
 
     rows: dict[str, Any] = {
         "planning + IK (plan)": _cpu_us(lambda: plan(scenario), n),
@@ -137,21 +156,20 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
         "QP distribution + μ*": _cpu_us(qp_all, n),
         "stability (SSM, NESM, DGSM, ZMP)": _cpu_us(stability_all, n),
     }
-    whole, floors, lows, ratios, direct_ratios = [], [], [], [], []
+    whole, floors, lows, lowest = [], [], [], []
     for _ in range(rounds):  # run and floors in turns, so the machine's load weighs on all alike
-        w, f = _cpu_us(lambda: simulate(scenario), n, repeats=3), _cpu_us(floor, n, repeats=3)
-        low = _cpu_us(floor_direct, n, repeats=3)
-        whole.append(w)
-        floors.append(f)
-        lows.append(low)
-        ratios.append(w / f)
-        direct_ratios.append(w / low)
+        whole.append(_cpu_us(lambda: simulate(scenario), n, repeats=3))
+        floors.append(_cpu_us(floor, n, repeats=3))
+        lows.append(_cpu_us(floor_direct, n, repeats=3))
+        lowest.append(_cpu_us(floor_reduced, n, repeats=3))
     rows["whole dynamic run (simulate)"] = statistics.median(whole)
     rows["floor: one RNEA + one daqp solve"] = statistics.median(floors)
     rows["floor, daqp's C function called directly"] = statistics.median(lows)
+    rows["floor, the QP reduced as the run has it"] = statistics.median(lowest)
     rows["steps"] = n
-    rows["ratios"] = ratios
-    rows["direct_ratios"] = direct_ratios
+    rows["ratios"] = [w / f for w, f in zip(whole, floors)]
+    rows["direct_ratios"] = [w / f for w, f in zip(whole, lows)]
+    rows["reduced_ratios"] = [w / f for w, f in zip(whole, lowest)]
     return rows
 
 
@@ -180,7 +198,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for preset in PRESETS:
         rows = preset_rows(preset, args.rounds)
         results[preset] = rows
-        ratios, direct_ratios = rows.pop("ratios"), rows.pop("direct_ratios")
+        ratios, direct_ratios, reduced_ratios = (rows.pop(key) for key in ("ratios", "direct_ratios", "reduced_ratios"))
         n = rows.pop("steps")
         print(f"hexlab pipeline benchmark: preset {preset}, {n} steps, CPU µs per step (medians)")
         print(f"{'stage':40s} {'µs / step':>10s}")
@@ -190,12 +208,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"{'ratio whole run / floor':40s} {statistics.median(ratios):10.2f}   "
             f"(min {min(ratios):.2f}, max {max(ratios):.2f} over {len(ratios)} rounds)"
         )
-        print(
-            f"{'ratio whole run / direct-call floor':40s} {statistics.median(direct_ratios):10.2f}   "
-            f"(min {min(direct_ratios):.2f}, max {max(direct_ratios):.2f})"
-        )
+        for name, values in (("direct-call", direct_ratios), ("reduced-QP", reduced_ratios)):
+            print(
+                f"{'ratio whole run / ' + name + ' floor':40s} {statistics.median(values):10.2f}   "
+                f"(min {min(values):.2f}, max {max(values):.2f})"
+            )
         print()
-        rows["ratios"], rows["direct_ratios"] = ratios, direct_ratios
+        rows["ratios"], rows["direct_ratios"], rows["reduced_ratios"] = ratios, direct_ratios, reduced_ratios
     kin = kinematics_us()
     batch = batch_per_core()
     print(f"{'kinematics-only run, tripod-flat':40s} {kin:10.1f} µs / step")

@@ -77,6 +77,9 @@ TOLERANCE = 1e-6
 """Size (N or N·m) below which a softened row counts as met."""
 DUAL_TOLERANCE = 1e-7
 """Multiplier ((N·m)² per N or per N·m of the row) above which a constraint counts as binding."""
+RANK_TOLERANCE = 1e-9
+"""Relative size of the smallest pivot of a step's equality rows below which they count as
+dependent (:func:`_reduction`): the step keeps its full problem."""
 
 Model = Literal["pyramid4", "pyramid8", "cone"]
 
@@ -235,8 +238,9 @@ class _Step:
     ``_n_face_rows`` (s·sides, n) the pyramid's tangential faces of the s static feet and their
     normal repeated per face, so that the friction rows at any μ are one subtraction,
     ``_load_rows`` (s + s·sides, n) the static feet's normals and faces, ``labels`` the names of
-    the stated problem's rows, ``stated`` its daqp data and ``mu_rows`` those of the μ* programs
-    (pyramid models).
+    the stated problem's rows and, for daqp on a pyramid, ``reduced`` the stated problem and the
+    μ* programs in the coordinates of the forces that meet the equalities (:class:`_Reduced`;
+    None where the equalities are dependent: then the full problem is solved).
     """
 
     def __init__(self, batch: _Batch, i: int) -> None:
@@ -250,8 +254,8 @@ class _Step:
         self.labels = batch.labels
         self.load_floor = float(batch.load_floor[i])
         self.P, self.q = batch.P[i], batch.q[i]
-        self.stated = None if batch.stated is None else batch.stated.row(i)
-        self.mu_rows = None if batch.mu_rows is None else batch.mu_rows.row(i)
+        reduced = batch.reduced
+        self.reduced = reduced.row(i) if reduced is not None and reduced.reducible[i] else None
 
     # ---- rows ----------------------------------------------------------------------------
     def friction_rows(self, mu: float, out: FloatArray | None = None) -> FloatArray:
@@ -356,6 +360,69 @@ class _DaqpProblem(NamedTuple):
         """Step ``i`` of a batch (views: writes go to the batch's arrays)."""
         return _DaqpProblem(self.matrix[i], self.upper[i], self.lower[i], self.sense, self.equalities)
 
+    def reduce(self, origin: FloatArray, basis: FloatArray) -> _DaqpProblem:
+        """The inequality rows in the coordinates w of ``x = origin + basis·w`` (origin (m, c),
+        basis (m, c, d)), which meet the equality rows: ``matrix·basis``, bounds less
+        ``matrix·origin``; no equality rows."""
+        rows = self.matrix[:, self.equalities :]
+        upper = self.upper[:, self.equalities :] - (rows @ origin[..., None])[..., 0]
+        return _DaqpProblem(rows @ basis, upper, np.full(upper.shape, -1e30), self.sense[self.equalities :].copy(), 0)
+
+
+class _Reduced(NamedTuple):
+    """A batch's daqp problems in the coordinates w ∈ R^d of the forces that meet its equalities
+    (the balance and slip rows, e of them): ``F = origin + basis·w``, ``basis`` (n, d) orthonormal,
+    d = n − e, each field with a leading axis over the batch's steps (:meth:`row`: one step's).
+    daqp solves these in a fraction of the time of the full problems, which it would reduce
+    itself on every call; ``basis`` being orthonormal, the proximal terms of the μ* programs,
+    and so the vertices daqp ends on, are those of the full problems.
+
+    ``reducible``: the steps whose equalities are independent and leave d ≥ 1 unknowns (the
+    others' fields are meaningless). ``hessian`` (d, d) and ``linear`` (d,): the stated
+    objective in w; ``stated`` its inequality rows (the order of :meth:`_Batch._labels`);
+    ``mu_rows`` the rows of the μ* programs over (w, t) (:meth:`_Batch._mu_rows` without the
+    equalities); ``face``, ``n_face`` (s·sides, d) the friction faces and their normals in w and
+    ``face_origin``, ``n_face_origin`` (s·sides,) their values at the origin, so that a friction
+    row at any λ is one subtraction (:meth:`friction`).
+    """
+
+    origin: FloatArray
+    basis: FloatArray
+    reducible: NDArray[np.bool_]
+    hessian: FloatArray
+    linear: FloatArray
+    stated: _DaqpProblem
+    mu_rows: _DaqpProblem
+    face: FloatArray
+    n_face: FloatArray
+    face_origin: FloatArray
+    n_face_origin: FloatArray
+
+    def row(self, i: int) -> _Reduced:
+        """Step ``i`` (views: writes to its problems go to the batch's arrays)."""
+        fields = {name: getattr(self, name)[i] for name in _PER_STEP}
+        return self._replace(stated=self.stated.row(i), mu_rows=self.mu_rows.row(i), **fields)
+
+    def forces(self, w: FloatArray) -> FloatArray:
+        """The forces ``origin + basis·w`` (n,) N of coordinates w (d,) of a step's row, or
+        (m, n) of (m, d) of the m steps taken (:meth:`take`)."""
+        return self.origin + (self.basis @ w[..., None])[..., 0]
+
+    def take(self, steps: NDArray[np.intp]) -> _Reduced:
+        """The per-step fields of the batch's ``steps`` (the problems stay the whole batch's)."""
+        return self._replace(**{name: getattr(self, name)[steps] for name in _PER_STEP})
+
+    def friction_rows(self, lam_kappa: float | FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The friction rows of the μ* programs at λ in w, ``(face − λκn)·basis``, and their
+        bounds ``−(face − λκn)·origin`` (N): ((s·sides, d), (s·sides,)) of a step's row for a
+        scalar λκ, or with a leading axis of the m steps taken for λκ of each (m,)."""
+        lk = np.asarray(lam_kappa)[..., None]
+        return self.face - lk[..., None] * self.n_face, -(self.face_origin - lk * self.n_face_origin)
+
+
+_PER_STEP = ("origin", "basis", "reducible", "hessian", "linear", "face", "n_face", "face_origin", "n_face_origin")
+"""The fields of :class:`_Reduced` with a leading axis over a batch's steps (not its problems)."""
+
 
 class _Batch:
     """The rows of :class:`_Step` for the m steps ``members`` of a run with the same stance legs,
@@ -398,8 +465,7 @@ class _Batch:
         self.tangents = np.swapaxes(static_basis[..., :2], -1, -2)  # (m, s, 2, 3)
         u_t = np.swapaxes(self.u_block, -1, -2)
         self.P, self.q = u_t @ self.u_block + _ridge(n), (u_t @ self.v[..., None])[..., 0]
-        self.stated: _DaqpProblem | None = None
-        self.mu_rows: _DaqpProblem | None = None
+        self.reduced: _Reduced | None = None
         if self.sides is None:
             self.kappa = 1.0
             self.face_rows = self.n_face_rows = self.load_rows = np.zeros((m, 0, n))
@@ -413,7 +479,31 @@ class _Batch:
         self.load_rows = np.concatenate([n_rows, self.face_rows], axis=1)  # (m, s + s·sides, n)
         self.labels = self._labels()
         if k:
-            self.stated, self.mu_rows = self._stated(first.mu), self._mu_rows()
+            self.reduced = self._reduced(self._stated(first.mu), self._mu_rows())
+
+    def _reduced(self, stated: _DaqpProblem, mu_rows: _DaqpProblem) -> _Reduced:
+        """The stated problem and the μ* programs (full, :meth:`_stated` and :meth:`_mu_rows`)
+        in the coordinates of the forces that meet their equalities (:class:`_Reduced`)."""
+        e = stated.equalities
+        origin, basis, reducible = _reduction(stated.matrix[:, :e], stated.upper[:, :e])
+        m, n, d = basis.shape
+        with_t = np.zeros((m, n + 1, d + 1))  # (F, t) = (origin, 0) + with_t·(w, t)
+        with_t[:, :n, :d], with_t[:, n, d] = basis, 1.0
+        basis_t = np.swapaxes(basis, -1, -2)
+        linear = basis_t @ (self.q + (self.P @ origin[..., None])[..., 0])[..., None]
+        return _Reduced(
+            origin=origin,
+            basis=basis,
+            reducible=reducible,
+            hessian=basis_t @ self.P @ basis,
+            linear=linear[..., 0],
+            stated=stated.reduce(origin, basis),
+            mu_rows=mu_rows.reduce(np.concatenate([origin, np.zeros((m, 1))], axis=1), with_t),
+            face=self.face_rows @ basis,
+            n_face=self.n_face_rows @ basis,
+            face_origin=(self.face_rows @ origin[..., None])[..., 0],
+            n_face_origin=(self.n_face_rows @ origin[..., None])[..., 0],
+        )
 
     def _labels(self) -> list[str]:
         """Names of the stated problem's inequality rows, in :func:`_solve_stage`'s order: each
@@ -463,6 +553,22 @@ class _Batch:
         sense = np.zeros(upper.shape[1], dtype=np.int32)
         sense[:e] = 5
         return _DaqpProblem(matrix, upper, lower, sense, e)
+
+
+def _reduction(rows: FloatArray, rhs: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """The forces that meet the equalities ``rows·F = rhs`` ((m, e, n), (m, e)) of m steps: the
+    least-norm solution (m, n), an orthonormal basis (m, n, n − e) of the directions that keep
+    them, both from one QR of ``rowsᵀ``, and which steps' rows are independent with n > e
+    (pivots above :data:`RANK_TOLERANCE` of the largest; elsewhere the first two are meaningless)."""
+    m, e, n = rows.shape
+    if e >= n:
+        return np.zeros((m, n)), np.zeros((m, n, 0)), np.zeros(m, dtype=bool)
+    q, r = np.linalg.qr(np.swapaxes(rows, -1, -2), mode="complete")  # rowsᵀ = Q·R: Q (m, n, n), R (m, n, e)
+    pivots = np.abs(np.diagonal(r, axis1=-2, axis2=-1))
+    reducible = pivots.min(axis=1) > RANK_TOLERANCE * pivots.max(axis=1)
+    triangle = np.where(reducible[:, None, None], r[:, :e], np.eye(e))  # rows = Rᵀ·Q₁ᵀ, R (e, e) upper
+    least = q[:, :, :e] @ np.linalg.solve(np.swapaxes(triangle, -1, -2), rhs[..., None])
+    return least[..., 0], q[:, :, e:], reducible
 
 
 def _batches(
@@ -578,7 +684,7 @@ def distribute_run(
 
     for batch, members in _batches(run, stances, feet, torque_limit):
         staged = set(members)
-        if solver == "daqp" and batch.stated is not None and batch.mu_rows is not None:
+        if solver == "daqp" and batch.reduced is not None:
             staged = _distribute_feasible(batch, members, run, done)
         for i, k in enumerate(members):
             if k in staged:
@@ -593,15 +699,16 @@ def _distribute_feasible(
     solution, with the μ* iterations of :func:`_required` taken for all of them together (the
     rows of each iteration written for every step still iterating at once). Hands each result
     to ``done(k, distribution)``; returns the members left for the staged path (no solution)."""
-    legs, stated = batch.legs, batch.stated
-    assert stated is not None
-    x, z, solvable = _DaqpBatch(batch.P, batch.q, stated).solve_all(np.arange(len(members)))
-    staged = {members[i] for i in np.flatnonzero(~solvable).tolist()}
-    rows = np.flatnonzero(solvable)
+    legs, reduced = batch.legs, batch.reduced
+    assert reduced is not None
+    reducible = np.flatnonzero(reduced.reducible)
+    w, z, solvable = _DaqpBatch(reduced.hessian, reduced.linear, reduced.stated).solve_all(reducible)
+    rows = reducible[solvable]
+    staged = set(members) - {members[i] for i in rows.tolist()}
     if not len(rows):
         return staged
     solved = [(i, members[i]) for i in rows.tolist()]
-    x, binds = x[rows], np.abs(z[rows]) > DUAL_TOLERANCE
+    x, binds = reduced.take(rows).forces(w[solvable]), np.abs(z[solvable]) > DUAL_TOLERANCE
     forces = np.zeros((len(solved), 6, 3))
     forces[:, legs] = x.reshape(len(solved), -1, 3)
     at = [k for _, k in solved]
@@ -625,13 +732,14 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     count, static = len(rows), batch.static
     if len(static) == 0:
         return [FrictionNeed(0.0, forces[j]) for j in range(count)]
-    program = batch.mu_rows
-    assert program is not None and batch.sides is not None
-    n, sides = batch.n, batch.sides
+    reduced = batch.reduced
+    assert reduced is not None and batch.sides is not None
+    program, sides = reduced.mu_rows, batch.sides
+    d = program.matrix.shape[2] - 1  # the programs' unknowns: (w, t)
     free = len(program.upper[0]) - len(static) * sides
-    q = np.zeros(n + 1)
-    q[n] = 1.0
-    lp = _DaqpBatch(np.zeros((n + 1, n + 1)), q, program, linear=True)
+    q = np.zeros(d + 1)
+    q[d] = 1.0
+    lp = _DaqpBatch(np.zeros((d + 1, d + 1)), q, program, linear=True)
     loads = np.matmul(batch.load_rows[rows], start[..., None])[..., 0]
     ratios = partial(_pyramid_ratios, batch.static, sides, batch.kappa)
     lam, scale = ratios(batch.load_floor[rows], start, loads)
@@ -643,17 +751,16 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         if not len(active):
             break
         steps = rows[active]
-        program.matrix[steps, free:, :n] = (
-            batch.face_rows[steps] - (lam[active] * batch.kappa)[:, None, None] * batch.n_face_rows[steps]
-        )
-        program.matrix[steps, free:, n] = -np.repeat(scale[active], sides, axis=1)
+        taken = reduced.take(steps)
+        program.matrix[steps, free:, :d], program.upper[steps, free:] = taken.friction_rows(lam[active] * batch.kappa)
+        program.matrix[steps, free:, d] = -np.repeat(scale[active], sides, axis=1)
         program.upper[steps, free - 1] = lam[active] + 1.0
         x, _, solvable = lp.solve_all(steps)
-        t = x[:, n]
+        t = x[:, d]
         proved = solvable & (t >= -MU_TOLERANCE)  # no forces do better than λ, which the previous forces reach
         mu[active[proved]], found[active[proved]] = lam[active[proved]], True
         going = solvable & ~proved  # (where no forces meet the other rows, μ* stays nan)
-        previous[active[going]] = x[going, :n]
+        previous[active[going]] = taken.take(np.flatnonzero(going)).forces(x[going, :d])
         active = active[going]
         if len(active):
             loads[active] = np.matmul(batch.load_rows[rows[active]], previous[active][..., None])[..., 0]
@@ -798,20 +905,23 @@ def _with_model(feet: FootConstraints, model: Model) -> FootConstraints:
 class _FractionalProgram:
     """``min t`` over (F, t) s.t. the step's friction rows at λ relaxed by ``scale·t``,
     ``t ≥ −λ − 1``, and every other row of the step hard; one per :func:`required_mu` call, so
-    the rows that do not depend on λ are built once (for daqp, the whole constraint matrix, whose
-    friction rows each λ overwrites)."""
+    the rows that do not depend on λ are built once (for daqp, the whole constraint matrix over
+    the reduced coordinates (w, t), :class:`_Reduced`, whose friction rows each λ overwrites)."""
 
     def __init__(self, step: _Step, solver: str) -> None:
         self.step, self.solver = step, solver
         n = step.n
-        exact = solver == "daqp" or step.sides is None  # daqp by proximal points; the cone by Clarabel
-        self.P = np.zeros((n + 1, n + 1)) if exact else LP_RIDGE * np.eye(n + 1)
+        self.exact = solver == "daqp" or step.sides is None  # daqp by proximal points; the cone by Clarabel
+        self.reduced = step.reduced if solver == "daqp" else None
+        if self.reduced is not None:
+            d = self.reduced.basis.shape[-1]
+            self.P, self.q = np.zeros((d + 1, d + 1)), np.zeros(d + 1)
+            self.q[d] = 1.0
+            self.free = len(self.reduced.mu_rows.upper) - len(step.static) * (step.sides or 0)
+            return
+        self.P = np.zeros((n + 1, n + 1)) if self.exact else LP_RIDGE * np.eye(n + 1)
         self.q = np.zeros(n + 1)
         self.q[n] = 1.0
-        self.rows = step.mu_rows if solver == "daqp" else None
-        if self.rows is not None:
-            self.free = len(self.rows.upper) - len(step.static) * (step.sides or 0)
-            return
         g_tau, h_tau = step.torque_rows()
         fixed = np.vstack([g_tau, -step.normals, np.zeros((1, n))])
         self.G = np.hstack([fixed, np.zeros((len(fixed), 1))])
@@ -824,14 +934,16 @@ class _FractionalProgram:
     def solve(self, lam: float, scale: FloatArray) -> tuple[FloatArray, float] | None:
         """(F, t) at λ with the row scales (N), or None if no forces meet the other rows."""
         step, n = self.step, self.step.n
-        if self.rows is not None:
-            program, free = self.rows, self.free
-            friction = program.matrix[free:]
-            step.friction_rows(lam, out=friction[:, :n])
-            friction[:, n].reshape(len(step.static), -1)[:] = -scale[:, None]
+        if self.reduced is not None:
+            reduced, free = self.reduced, self.free
+            program = reduced.mu_rows
+            d = len(self.q) - 1
+            program.matrix[free:, :d], program.upper[free:] = reduced.friction_rows(lam * step.kappa)
+            program.matrix[free:, d].reshape(len(step.static), -1)[:] = -scale[:, None]
             program.upper[free - 1] = lam + 1.0
             solved = _daqp(self.P, self.q, *program, linear=True)
-        elif step.sides is None:
+            return None if solved is None else (reduced.forces(solved.x[:d]), float(solved.x[d]))
+        if step.sides is None:
             self.h[-1] = lam + 1.0
             cones = np.concatenate([step.cone_rows(lam), np.zeros((len(step.static), 3, 1))], axis=2)
             cones[:, 0, n] = scale
@@ -847,6 +959,7 @@ class _FractionalProgram:
                 self.A,
                 self.b,
                 self.solver,
+                linear=self.exact,
             )
         return None if solved is None else (solved.x[:n], float(solved.x[n]))
 
@@ -856,8 +969,10 @@ def _solve_stage(step: _Step, mu: float, solver: str, soft_limits: bool, soft_ba
     rows soft (``soft_limits``), and the balance rows soft too (``soft_balance``)."""
     n = step.n
     P, q = step.objective()
-    if not soft_limits and step.stated is not None and solver == "daqp":  # the stated problem: one matrix
-        return _daqp(P, q, *step.stated)
+    if not soft_limits and step.reduced is not None and solver == "daqp":  # the stated problem, reduced
+        reduced = step.reduced
+        solved = _daqp(reduced.hessian, reduced.linear, *reduced.stated)
+        return None if solved is None else solved._replace(x=reduced.forces(solved.x))
     g_tau, h_tau = step.torque_rows()
     hard_g, hard_h = [-step.normals], [np.zeros(len(step.legs))]
     soft_g: list[FloatArray] = []
@@ -919,15 +1034,23 @@ class _Solved(NamedTuple):
 
 
 def _qp(
-    P: FloatArray, q: FloatArray, G: FloatArray, h: FloatArray, A: FloatArray, b: FloatArray, solver: str
+    P: FloatArray,
+    q: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    solver: str,
+    linear: bool = False,
 ) -> _Solved | None:
     """``min ½xᵀPx + qᵀx`` s.t. ``Gx ≤ h``, ``Ax = b`` with a dense solver (None if infeasible).
 
     daqp is called directly (equalities as rows of sense 5): the problems are small and solved
     many times per run, and qpsolvers' conversions and checks would cost twice the solve. Where
     the active-set method fails without proving infeasibility (it cycles on a degenerate LP of
-    :func:`required_mu`, say), the interior-point solver Clarabel decides. Any other solver of
-    ``qpsolvers.available_solvers`` goes through ``qpsolvers.solve_problem``.
+    :func:`required_mu`, say), the interior-point solver Clarabel decides; ``linear``: daqp solves
+    an LP (P zero) by proximal points (:func:`_daqp`). Any other solver of ``qpsolvers.available_solvers`` goes
+    through ``qpsolvers.solve_problem``.
     """
     if solver != "daqp":
         if solver in sparse_solvers:  # they take CSC matrices; a dense one would be converted with a warning
@@ -943,7 +1066,7 @@ def _qp(
     lower = np.concatenate([b, np.full(len(h), -1e30)])
     sense = np.zeros(len(upper), dtype=np.int32)
     sense[: len(b)] = 5
-    return _daqp(P, q, matrix, upper, lower, sense, len(b))
+    return _daqp(P, q, matrix, upper, lower, sense, len(b), linear)
 
 
 def _daqp(

@@ -1,5 +1,6 @@
 """daqp's C solver called directly (hexlab.daqp_direct) answers as ``daqp.solve`` does, bit for bit,
-and the batched force distribution of a run equals the step-by-step one."""
+the batched force distribution of a run equals the step-by-step one, and the problems handed to
+daqp without their equalities have the full problems' answers."""
 
 from __future__ import annotations
 
@@ -9,9 +10,18 @@ import daqp
 import numpy as np
 import pytest
 
+import hexlab.distribution
 from hexlab import daqp_direct, presets
 from hexlab.contact import terrain_basis
-from hexlab.distribution import FootConstraints, FootRun, distribute, distribute_run
+from hexlab.distribution import (
+    DUAL_TOLERANCE,
+    FootConstraints,
+    FootRun,
+    _reduction,
+    _steps,
+    distribute,
+    distribute_run,
+)
 from hexlab.dynamics import AffineRun, InverseDynamics
 from hexlab.pipeline import contact_params, foot_geometry, pinocchio_states, robot_model
 from hexlab.planner import MotionPlan, plan
@@ -156,3 +166,64 @@ def test_runs_of_steps_are_sequences_of_their_steps() -> None:
     from_lists = distribute_run(listed, motion.contact, feet, limit)
     from_runs = distribute_run(run, motion.contact, feet_run, limit)
     assert all(np.array_equal(x.forces, y.forces) and x.binding == y.binding for x, y in zip(from_lists, from_runs))
+
+
+def test_the_equalities_reduction_is_the_least_norm_solution_and_an_orthonormal_rest() -> None:
+    """F = F₀ + Z·w meets the rows for every w: rows·F₀ = rhs, rows·Z = 0, ZᵀZ = I, F₀ ⟂ Z (the
+    least-norm solution); dependent rows are flagged and such a step keeps its full problem."""
+    rng = np.random.default_rng(11)
+    rows, rhs = rng.normal(size=(7, 6, 9)), rng.normal(size=(7, 6))
+    rows[3, 5] = rows[3, 0] - 2.0 * rows[3, 1]  # step 3's rows are dependent
+    origin, basis, reducible = _reduction(rows, rhs)
+    assert reducible.tolist() == [True, True, True, False, True, True, True]
+    ok = reducible
+    np.testing.assert_allclose(np.einsum("mij,mj->mi", rows, origin)[ok], rhs[ok], atol=1e-12)
+    np.testing.assert_allclose((rows @ basis)[ok], 0.0, atol=1e-12)
+    np.testing.assert_allclose(basis.transpose(0, 2, 1) @ basis, np.broadcast_to(np.eye(3), (7, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("mi,mij->mj", origin, basis)[ok], 0.0, atol=1e-12)
+    assert _reduction(rows[:, :, :6], rhs)[2].tolist() == [False] * 7  # as many rows as unknowns: nothing to reduce
+
+
+@pytest.mark.parametrize("preset", ["tripod-flat", "bank-crab"])
+def test_the_reduced_qp_has_the_answer_of_the_full_one_solved_by_daqp_solve(preset: str) -> None:
+    """The distribution hands daqp each step's QP without its equalities; the second route is
+    ``daqp.solve`` on the full problem (the balance rows as equalities), step by step: the same
+    forces to 1e-9 N and the same binding rows, on a tripod and on a DF 3/4 crab on a bank."""
+    motion, steps, normals = _dynamics(preset)
+    bases = motion.terrain.orientation @ terrain_basis(normals)
+    feet = [FootConstraints(bases[k], mu=motion.terrain.mu) for k in range(len(motion.t))]
+    limit = motion.robot.torque_limit
+    run = distribute_run(steps, motion.contact, feet, limit)
+    compared = 0
+    for k, step in enumerate(_steps(steps, motion.contact, feet, limit)):
+        if not run[k].feasible:
+            continue
+        g_tau, h_tau = step.torque_rows()
+        faces = len(step.static) * step.sides
+        matrix = np.vstack([step.A, -step.normals, g_tau, step.friction_rows(motion.terrain.mu)])
+        upper = np.concatenate([step.b, np.zeros(len(step.legs)), h_tau, np.zeros(faces)])
+        lower = np.concatenate([step.b, np.full(len(upper) - 6, -1e30)])
+        sense = np.array([5] * 6 + [0] * (len(upper) - 6), dtype=np.int32)
+        x, _, exitflag, info = daqp.solve(*step.objective(), matrix, upper, lower, sense)
+        assert exitflag == 1
+        np.testing.assert_allclose(run[k].forces[step.legs].reshape(-1), x, rtol=0, atol=1e-9)
+        binding = [step.labels[r] for r in np.flatnonzero(np.abs(info["lam"][6:]) > DUAL_TOLERANCE)]
+        assert run[k].binding == tuple(dict.fromkeys(binding))
+        compared += 1
+    assert compared > len(run) // 2
+
+
+def test_steps_whose_equalities_count_as_dependent_keep_their_full_problem(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With every step's rows counted as dependent, each step is solved in full (its QP and μ*
+    programs with the equalities as rows): the same forces, binding rows and μ* as reduced."""
+    motion, steps, normals = _dynamics("bank-crab")
+    feet = [FootConstraints(terrain_basis(normals[k]), mu=motion.terrain.mu) for k in range(len(motion.t))]
+    limit = motion.robot.torque_limit
+    reduced = distribute_run(steps, motion.contact, feet, limit)
+    monkeypatch.setattr(hexlab.distribution, "RANK_TOLERANCE", 2.0)  # no pivot is twice the largest
+    full = distribute_run(steps, motion.contact, feet, limit)
+    assert sum(d.feasible for d in full) > len(full) // 2
+    for one, other in zip(full, reduced):
+        np.testing.assert_allclose(one.forces, other.forces, rtol=0, atol=1e-9)
+        assert (one.feasible, one.tipping, one.binding) == (other.feasible, other.tipping, other.binding)
+        assert one.friction.mu == pytest.approx(other.friction.mu, abs=1e-9, nan_ok=True)

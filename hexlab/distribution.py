@@ -403,21 +403,25 @@ class _Reduced(NamedTuple):
         fields = {name: getattr(self, name)[i] for name in _PER_STEP}
         return self._replace(stated=self.stated.row(i), mu_rows=self.mu_rows.row(i), **fields)
 
-    def forces(self, w: FloatArray) -> FloatArray:
+    def forces(self, w: FloatArray, steps: NDArray[np.intp] | None = None) -> FloatArray:
         """The forces ``origin + basis·w`` (n,) N of coordinates w (d,) of a step's row, or
-        (m, n) of (m, d) of the m steps taken (:meth:`take`)."""
-        return self.origin + (self.basis @ w[..., None])[..., 0]
+        (m, n) of (m, d) of a batch's m ``steps``."""
+        origin, basis = (self.origin, self.basis) if steps is None else (self.origin[steps], self.basis[steps])
+        return origin + (basis @ w[..., None])[..., 0]
 
-    def take(self, steps: NDArray[np.intp]) -> _Reduced:
-        """The per-step fields of the batch's ``steps`` (the problems stay the whole batch's)."""
-        return self._replace(**{name: getattr(self, name)[steps] for name in _PER_STEP})
-
-    def friction_rows(self, lam_kappa: float | FloatArray) -> tuple[FloatArray, FloatArray]:
+    def friction_rows(
+        self, lam_kappa: float | FloatArray, steps: NDArray[np.intp] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
         """The friction rows of the μ* programs at λ in w, ``(face − λκn)·basis``, and their
         bounds ``−(face − λκn)·origin`` (N): ((s·sides, d), (s·sides,)) of a step's row for a
-        scalar λκ, or with a leading axis of the m steps taken for λκ of each (m,)."""
+        scalar λκ, or with a leading axis of a batch's m ``steps`` for λκ of each (m,)."""
         lk = np.asarray(lam_kappa)[..., None]
-        return self.face - lk[..., None] * self.n_face, -(self.face_origin - lk * self.n_face_origin)
+        face, n_face, face_origin, n_face_origin = (
+            (self.face, self.n_face, self.face_origin, self.n_face_origin)
+            if steps is None
+            else (self.face[steps], self.n_face[steps], self.face_origin[steps], self.n_face_origin[steps])
+        )
+        return face - lk[..., None] * n_face, -(face_origin - lk * n_face_origin)
 
 
 _PER_STEP = ("origin", "basis", "reducible", "hessian", "linear", "face", "n_face", "face_origin", "n_face_origin")
@@ -708,7 +712,7 @@ def _distribute_feasible(
     if not len(rows):
         return staged
     solved = [(i, members[i]) for i in rows.tolist()]
-    x, binds = reduced.take(rows).forces(w[solvable]), np.abs(z[solvable]) > DUAL_TOLERANCE
+    x, binds = reduced.forces(w[solvable], rows), np.abs(z[solvable]) > DUAL_TOLERANCE
     forces = np.zeros((len(solved), 6, 3))
     forces[:, legs] = x.reshape(len(solved), -1, 3)
     at = [k for _, k in solved]
@@ -751,8 +755,9 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         if not len(active):
             break
         steps = rows[active]
-        taken = reduced.take(steps)
-        program.matrix[steps, free:, :d], program.upper[steps, free:] = taken.friction_rows(lam[active] * batch.kappa)
+        program.matrix[steps, free:, :d], program.upper[steps, free:] = reduced.friction_rows(
+            lam[active] * batch.kappa, steps
+        )
         program.matrix[steps, free:, d] = -np.repeat(scale[active], sides, axis=1)
         program.upper[steps, free - 1] = lam[active] + 1.0
         x, _, solvable = lp.solve_all(steps)
@@ -760,7 +765,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         proved = solvable & (t >= -MU_TOLERANCE)  # no forces do better than λ, which the previous forces reach
         mu[active[proved]], found[active[proved]] = lam[active[proved]], True
         going = solvable & ~proved  # (where no forces meet the other rows, μ* stays nan)
-        previous[active[going]] = taken.take(np.flatnonzero(going)).forces(x[going, :d])
+        previous[active[going]] = reduced.forces(x[going, :d], steps[going])
         active = active[going]
         if len(active):
             loads[active] = np.matmul(batch.load_rows[rows[active]], previous[active][..., None])[..., 0]

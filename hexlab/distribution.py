@@ -383,7 +383,7 @@ class _Reduced(NamedTuple):
     ``mu_rows`` the rows of the μ* programs over (w, t) (:meth:`_Batch._mu_rows` without the
     equalities); ``face``, ``n_face`` (s·sides, d) the friction faces and their normals in w and
     ``face_origin``, ``n_face_origin`` (s·sides,) their values at the origin, so that a friction
-    row at any λ is one subtraction (:meth:`friction`).
+    row at any λ is one subtraction (:meth:`friction_rows`).
     """
 
     origin: FloatArray
@@ -699,10 +699,11 @@ def distribute_run(
 def _distribute_feasible(
     batch: _Batch, members: list[int], run: AffineRun, done: Callable[[int, Distribution], None]
 ) -> set[int]:
-    """:func:`_distribute` of the steps of a pyramid batch (daqp) whose stated problem has a
-    solution, with the μ* iterations of :func:`_required` taken for all of them together (the
-    rows of each iteration written for every step still iterating at once). Hands each result
-    to ``done(k, distribution)``; returns the members left for the staged path (no solution)."""
+    """:func:`_distribute` of the steps of a pyramid batch (daqp) whose equalities reduce
+    (:class:`_Reduced`) and whose stated problem has a solution, with the μ* iterations of
+    :func:`_required` taken for all of them together (the rows of each iteration written for
+    every step still iterating at once). Hands each result to ``done(k, distribution)``; returns
+    the members left for the staged path (no solution, or dependent equalities)."""
     legs, reduced = batch.legs, batch.reduced
     assert reduced is not None
     reducible = np.flatnonzero(reduced.reducible)

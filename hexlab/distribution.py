@@ -360,13 +360,10 @@ class _DaqpProblem(NamedTuple):
         """Step ``i`` of a batch (views: writes go to the batch's arrays)."""
         return _DaqpProblem(self.matrix[i], self.upper[i], self.lower[i], self.sense, self.equalities)
 
-    def reduce(self, origin: FloatArray, basis: FloatArray) -> _DaqpProblem:
-        """The inequality rows in the coordinates w of ``x = origin + basis·w`` (origin (m, c),
-        basis (m, c, d)), which meet the equality rows: ``matrix·basis``, bounds less
-        ``matrix·origin``; no equality rows."""
-        rows = self.matrix[:, self.equalities :]
-        upper = self.upper[:, self.equalities :] - (rows @ origin[..., None])[..., 0]
-        return _DaqpProblem(rows @ basis, upper, np.full(upper.shape, -1e30), self.sense[self.equalities :].copy(), 0)
+
+def _inequalities(matrix: FloatArray, upper: FloatArray) -> _DaqpProblem:
+    """daqp's rows ``matrix·x ≤ upper`` ((m, r, c), (m, r)), all inequalities."""
+    return _DaqpProblem(matrix, upper, np.full(upper.shape, -1e30), np.zeros(upper.shape[1], dtype=np.int32), 0)
 
 
 class _Reduced(NamedTuple):
@@ -380,8 +377,10 @@ class _Reduced(NamedTuple):
     ``reducible``: the steps whose equalities are independent and leave d ≥ 1 unknowns (the
     others' fields are meaningless). ``hessian`` (d, d) and ``linear`` (d,): the stated
     objective in w; ``stated`` its inequality rows (the order of :meth:`_Batch._labels`);
-    ``mu_rows`` the rows of the μ* programs over (w, t) (:meth:`_Batch._mu_rows` without the
-    equalities); ``face``, ``n_face`` (s·sides, d) the friction faces and their normals in w and
+    ``mu_rows`` the rows of the μ* programs over (w, t), :class:`_FractionalProgram`: the torque
+    limits, ``F·n ≥ 0``, ``t ≥ −λ − 1`` (its bound set per λ at ``upper[free − 1]``) and the
+    friction rows ``≤ 0``, which each λ writes into ``matrix[free:]``, free = 2n + k + 1;
+    ``face``, ``n_face`` (s·sides, d) the friction faces and their normals in w and
     ``face_origin``, ``n_face_origin`` (s·sides,) their values at the origin, so that a friction
     row at any λ is one subtraction (:meth:`friction_rows`).
     """
@@ -483,16 +482,32 @@ class _Batch:
         self.load_rows = np.concatenate([n_rows, self.face_rows], axis=1)  # (m, s + s·sides, n)
         self.labels = self._labels()
         if k:
-            self.reduced = self._reduced(self._stated(first.mu), self._mu_rows())
+            self.reduced = self._reduced(first.mu)
 
-    def _reduced(self, stated: _DaqpProblem, mu_rows: _DaqpProblem) -> _Reduced:
-        """The stated problem and the μ* programs (full, :meth:`_stated` and :meth:`_mu_rows`)
-        in the coordinates of the forces that meet their equalities (:class:`_Reduced`)."""
-        e = stated.equalities
-        origin, basis, reducible = _reduction(stated.matrix[:, :e], stated.upper[:, :e])
-        m, n, d = basis.shape
-        with_t = np.zeros((m, n + 1, d + 1))  # (F, t) = (origin, 0) + with_t·(w, t)
-        with_t[:, :n, :d], with_t[:, n, d] = basis, 1.0
+    def _reduced(self, mu: float) -> _Reduced:
+        """The stated problem at μ and the μ* programs in the coordinates w of the forces that
+        meet the balance and slip equalities (:class:`_Reduced`): each row block of F once
+        through the basis, ``rows·basis``, with its value at the origin moved to the bound."""
+        m, k, n = len(self.b), len(self.legs), self.n
+        rhs = np.concatenate([self.b, np.zeros(self.slip.shape[:2])], axis=1)
+        origin, basis, reducible = _reduction(np.concatenate([self.A, self.slip], axis=1), rhs)
+        d = basis.shape[2]
+
+        def through(rows: FloatArray) -> tuple[FloatArray, FloatArray]:
+            return rows @ basis, (rows @ origin[..., None])[..., 0]
+
+        (u_w, u_0), (n_w, n_0) = through(self.u_block), through(self.normals)
+        (face, face_0), (n_face, n_face_0) = through(self.face_rows), through(self.n_face_rows)
+        below, above = self.limit - self.v - u_0, self.limit + self.v + u_0  # the torque rows' bounds in w
+        friction = mu * self.kappa
+        stated = np.concatenate([-n_w, u_w, -u_w, face - friction * n_face], axis=1)  # the order of _labels
+        stated_upper = np.concatenate([n_0, below, above, -(face_0 - friction * n_face_0)], axis=1)
+        free = 2 * n + k + 1  # the μ* programs' rows: torques, F·n ≥ 0, t ≥ −λ − 1, then the friction rows
+        programs = np.zeros((m, free + face.shape[1], d + 1))
+        programs[:, :n, :d], programs[:, n : 2 * n, :d], programs[:, 2 * n : free - 1, :d] = u_w, -u_w, -n_w
+        programs[:, free - 1, d] = -1.0
+        programs_upper = np.zeros(programs.shape[:2])
+        programs_upper[:, :n], programs_upper[:, n : 2 * n], programs_upper[:, 2 * n : free - 1] = below, above, n_0
         basis_t = np.swapaxes(basis, -1, -2)
         linear = basis_t @ (self.q + (self.P @ origin[..., None])[..., 0])[..., None]
         return _Reduced(
@@ -501,12 +516,12 @@ class _Batch:
             reducible=reducible,
             hessian=basis_t @ self.P @ basis,
             linear=linear[..., 0],
-            stated=stated.reduce(origin, basis),
-            mu_rows=mu_rows.reduce(np.concatenate([origin, np.zeros((m, 1))], axis=1), with_t),
-            face=self.face_rows @ basis,
-            n_face=self.n_face_rows @ basis,
-            face_origin=(self.face_rows @ origin[..., None])[..., 0],
-            n_face_origin=(self.n_face_rows @ origin[..., None])[..., 0],
+            stated=_inequalities(stated, stated_upper),
+            mu_rows=_inequalities(programs, programs_upper),
+            face=face,
+            n_face=n_face,
+            face_origin=face_0,
+            n_face_origin=n_face_0,
         )
 
     def _labels(self) -> list[str]:
@@ -516,47 +531,6 @@ class _Batch:
         torque = [f"{legs[r // 3]} {JOINT_NAMES[r % 3]} torque" for r in range(self.n)]
         friction = [f"{legs[j]} friction" for j in self.static.tolist() for _ in range(self.sides or 0)]
         return [f"{leg} lift-off" for leg in legs] + torque + torque + friction
-
-    def _stated(self, mu: float) -> _DaqpProblem:
-        """The stated problem's rows: balance and slip equalities, ``F·n ≥ 0``, the upper and
-        lower torque limits, the friction faces at μ (the order of :meth:`_labels`)."""
-        m, k = len(self.b), len(self.legs)
-        friction = self.face_rows - mu * self.kappa * self.n_face_rows
-        matrix = np.concatenate([self.A, self.slip, -self.normals, self.u_block, -self.u_block, friction], axis=1)
-        zeros = np.zeros((m, self.slip.shape[1] + k))
-        limits = [self.limit - self.v, self.limit + self.v]
-        upper = np.concatenate([self.b, zeros, *limits, np.zeros((m, friction.shape[1]))], axis=1)
-        eq = 6 + self.slip.shape[1]
-        lower = upper.copy()
-        lower[:, eq:] = -1e30
-        sense = np.zeros(upper.shape[1], dtype=np.int32)
-        sense[:eq] = 5
-        return _DaqpProblem(matrix, upper, lower, sense, eq)
-
-    def _mu_rows(self) -> _DaqpProblem:
-        """The rows of the μ* programs over (F, t), :class:`_FractionalProgram`: the balance and
-        slip equalities, the torque limits, ``F·n ≥ 0``, ``t ≥ −λ − 1`` (its bound set per λ at
-        ``upper[free − 1]``) and the friction rows ``≤ 0``, which each λ writes into
-        ``matrix[free:]``; free = e + 2n + k + 1 with e equalities."""
-        m, k, n = len(self.b), len(self.legs), self.n
-        e = 6 + self.slip.shape[1]
-        free = e + 2 * n + k + 1
-        matrix = np.zeros((m, free + self.face_rows.shape[1], n + 1))
-        matrix[:, :6, :n] = self.A
-        matrix[:, 6:e, :n] = self.slip
-        matrix[:, e : e + n, :n] = self.u_block
-        matrix[:, e + n : e + 2 * n, :n] = -self.u_block
-        matrix[:, e + 2 * n : free - 1, :n] = -self.normals
-        matrix[:, free - 1, n] = -1.0
-        upper = np.zeros(matrix.shape[:2])
-        upper[:, :6] = self.b
-        upper[:, e : e + n] = self.limit - self.v
-        upper[:, e + n : e + 2 * n] = self.limit + self.v
-        lower = np.full(upper.shape, -1e30)
-        lower[:, :e] = upper[:, :e]
-        sense = np.zeros(upper.shape[1], dtype=np.int32)
-        sense[:e] = 5
-        return _DaqpProblem(matrix, upper, lower, sense, e)
 
 
 def _reduction(rows: FloatArray, rhs: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:

@@ -11,10 +11,10 @@ event loop beside a full run) every release queues the solver thread for a switc
 (5 ms) before it may go on.
 
 The answers are those of ``daqp.solve`` bit for bit: the same C function on the same arrays with
-the same settings (``daqp_default_settings``, and the proximal weight and tolerance where given). Only the
-layout of daqp's problem and result structs is assumed (unchanged from 0.9 to 0.11); for any
-other daqp version, or where the library cannot be opened, :class:`Batch` calls ``daqp.solve``
-instead, with the same results.
+the same settings (``daqp_default_settings``, and the proximal weight and tolerance where
+given). Only the layout of daqp's problem and result structs is assumed (unchanged from 0.9 to
+0.11); for any other daqp version, or where the library cannot be opened, :class:`Batch` calls
+``daqp.solve`` instead, with the same results.
 
 Problem, in daqp's convention: ``min ½xᵀHx + fᵀx`` s.t. ``lower ≤ A·x ≤ upper``, each row an
 inequality (sense 0) or an equality (sense 5); no simple bounds.

@@ -52,6 +52,21 @@ def test_the_locked_daqp_is_called_directly() -> None:
     assert daqp_direct.DIRECT
 
 
+def test_the_proximal_settings_sit_where_daqp_keeps_them() -> None:
+    """daqp's default settings read at the offsets written for ``eps_prox`` and ``eta_prox`` are
+    the defaults ``daqp.solve`` declares; values given are written there."""
+    import ctypes
+    import inspect
+
+    defaults = inspect.signature(daqp.solve).parameters
+    read = lambda buffer, offset: ctypes.c_double.from_buffer(buffer, offset).value  # noqa: E731
+    plain = daqp_direct._settings(None, None)
+    assert read(plain, daqp_direct._EPS_PROX_OFFSET) == defaults["eps_prox"].default
+    assert read(plain, daqp_direct._ETA_PROX_OFFSET) == defaults["eta_prox"].default
+    given = daqp_direct._settings(1e-3, 1e-12)
+    assert (read(given, daqp_direct._EPS_PROX_OFFSET), read(given, daqp_direct._ETA_PROX_OFFSET)) == (1e-3, 1e-12)
+
+
 @pytest.mark.parametrize("direct", [True, False])
 def test_answers_equal_daqp_solve_bit_for_bit(direct: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     if not direct:

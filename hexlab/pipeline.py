@@ -318,15 +318,15 @@ _MODEL_WORDS = {"pyramid4": "four-sided pyramid", "pyramid8": "eight-sided pyram
 def required_zmp(com: FloatArray, centroidal_rate: FloatArray, mass: float, ground: FloatArray) -> FloatArray:
     """ZMP (n, 2) of the ground wrench the motion needs, on the plane ``z = ground`` (G0, m).
 
-    The contact forces must supply ``F = ṗ − m g`` and, about the COM, ``ṁ_G = k̇_G`` (pinocchio's
+    The contact forces must supply ``F = ṗ − m g`` and, about the COM, ``ṁ_G = k̇_G`` (the
     centroidal momentum rate, world axes). Equal to the ZMP of the solved foot forces wherever
     they balance the step, and still defined where they cannot (a tipping step, whose ZMP lies
     outside the support polygon).
 
     Args:
         com: the COM in G0, shape ``(n, 3)`` (m).
-        centroidal_rate: pinocchio's ḣ_G = (ṗ, k̇_G), shape ``(n, 6)`` (N, N·m), world axes about
-            the COM.
+        centroidal_rate: ḣ_G = (ṗ, k̇_G) (:attr:`hexlab.dynamics.AffineRun.centroidal_rate`),
+            shape ``(n, 6)`` (N, N·m), world axes about the COM.
         mass: the robot's mass (kg).
         ground: the height of the plane of each step in G0, shape ``(n,)`` (m); NaN gives a NaN ZMP.
 

@@ -73,7 +73,7 @@ def _reduced_qp(step: Any) -> tuple[np.ndarray, ...]:
     """The same QP as the distribution hands it to daqp: in the coordinates of the forces that
     meet the equalities, inequality rows only."""
     reduced = step.reduced
-    return (reduced.hessian, reduced.linear, *reduced.stated[:4])
+    return (reduced.hessian, reduced.linear, *reduced.stated)
 
 
 def _one_problem(

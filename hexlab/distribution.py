@@ -258,10 +258,9 @@ class _Step:
         self.reduced = reduced.row(i) if reduced is not None and reduced.reducible[i] else None
 
     # ---- rows ----------------------------------------------------------------------------
-    def friction_rows(self, mu: float, out: FloatArray | None = None) -> FloatArray:
-        """Pyramid rows (|static|·sides, n), ``(d − μκn)·F_i ≤ 0``, of the static-friction feet
-        (written into ``out`` when given)."""
-        return np.subtract(self._face_rows, mu * self.kappa * self._n_face_rows, out=out)
+    def friction_rows(self, mu: float) -> FloatArray:
+        """Pyramid rows (|static|·sides, n), ``(d − μκn)·F_i ≤ 0``, of the static-friction feet."""
+        return self._face_rows - mu * self.kappa * self._n_face_rows
 
     def cone_rows(self, mu: float) -> FloatArray:
         """Cone rows (|static|, 3, n): (μ n·F_i, e1·F_i, e2·F_i) must lie in the second-order cone."""
@@ -347,23 +346,22 @@ class _Step:
 
 
 class _DaqpProblem(NamedTuple):
-    """daqp's constraints ``lower ≤ matrix·x ≤ upper`` (the first ``equalities`` rows equalities,
-    sense 5; the others ``≤ upper``, lower −1e30), of one step or, on a leading axis, of a batch."""
+    """daqp's rows ``matrix·x ≤ upper``, all inequalities (sense 0, lower −1e30), of one step or,
+    on a leading axis, of a batch."""
 
     matrix: FloatArray
     upper: FloatArray
     lower: FloatArray
     sense: NDArray[np.int32]
-    equalities: int
 
     def row(self, i: int) -> _DaqpProblem:
         """Step ``i`` of a batch (views: writes go to the batch's arrays)."""
-        return _DaqpProblem(self.matrix[i], self.upper[i], self.lower[i], self.sense, self.equalities)
+        return _DaqpProblem(self.matrix[i], self.upper[i], self.lower[i], self.sense)
 
 
 def _inequalities(matrix: FloatArray, upper: FloatArray) -> _DaqpProblem:
-    """daqp's rows ``matrix·x ≤ upper`` ((m, r, c), (m, r)), all inequalities."""
-    return _DaqpProblem(matrix, upper, np.full(upper.shape, -1e30), np.zeros(upper.shape[1], dtype=np.int32), 0)
+    """daqp's rows ``matrix·x ≤ upper`` ((m, r, c), (m, r))."""
+    return _DaqpProblem(matrix, upper, np.full(upper.shape, -1e30), np.zeros(upper.shape[1], dtype=np.int32))
 
 
 class _Reduced(NamedTuple):
@@ -1056,7 +1054,7 @@ def _daqp(
     upper: FloatArray,
     lower: FloatArray,
     sense: NDArray[np.int32],
-    equalities: int,
+    equalities: int = 0,
     linear: bool = False,
 ) -> _Solved | None:
     """daqp on ``lower ≤ matrix·x ≤ upper``, the first ``equalities`` rows equalities (sense 5)
@@ -1112,7 +1110,7 @@ class _DaqpBatch:
         of the other two are then meaningless)."""
         solve = self.qp.solve
         flags = np.array([solve(i) for i in rows.tolist()], dtype=np.intp)
-        x, z = self.qp.x[rows], self.qp.lam[rows, self.problem.equalities :]
+        x, z = self.qp.x[rows], self.qp.lam[rows]
         for j in np.flatnonzero(flags < 1).tolist():  # infeasible, or daqp failed: Clarabel decides
             answer = self.fallback(int(rows[j]), int(flags[j]))
             if answer is not None:
@@ -1124,9 +1122,7 @@ class _DaqpBatch:
         Clarabel's answer if daqp failed, else daqp's."""
         problem = self.problem
         P, q = (self.P[i] if self.P.ndim == 3 else self.P), (self.q[i] if self.q.ndim == 2 else self.q)
-        return _daqp_answer(
-            exitflag, self.qp.x[i], self.qp.lam[i], P, q, problem.matrix[i], problem.upper[i], problem.equalities
-        )
+        return _daqp_answer(exitflag, self.qp.x[i], self.qp.lam[i], P, q, problem.matrix[i], problem.upper[i], 0)
 
 
 def _clarabel(

@@ -5,6 +5,12 @@
 # Runtime dependencies only, exactly those of uv.lock without the `dev` extra.
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
+# ---- source: the project's files, gathered on the small base image ------------------------------
+FROM ${BASE_IMAGE} AS source
+COPY hexlab /app/hexlab
+COPY server /app/server
+COPY assets /app/assets
+
 # ---- build: the virtual environment in /app/.venv -------------------------------------------------
 FROM ${BASE_IMAGE} AS build
 ARG UV_VERSION=0.13.14
@@ -17,10 +23,9 @@ COPY docker/install.sh /usr/local/bin/hexlab-install
 # 1. the locked third-party dependencies (layers that survive source edits)
 COPY pyproject.toml uv.lock README.md ./
 RUN hexlab-install uv "${UV_VERSION}" && hexlab-install deps
-# 2. the project itself (hexlab engine, server, committed meshes), installed editable in /app
-COPY hexlab ./hexlab
-COPY server ./server
-COPY assets ./assets
+# 2. the project itself (hexlab engine, server, committed meshes), installed editable in /app; its
+# files come in one step from the `source` stage (each step on this large layer costs seconds)
+COPY --from=source /app ./
 RUN hexlab-install project
 
 # ---- run: the same base with /app, as an unprivileged user ---------------------------------------
@@ -34,7 +39,6 @@ RUN if ! ldconfig -p | grep -q libgomp.so.1 || ! ldconfig -p | grep -q libquadma
     && useradd --create-home --uid 10001 --shell /usr/sbin/nologin hexlab \
     && mkdir -p /data \
     && chown hexlab:hexlab /data
-COPY --from=build /app /app
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PATH="/app/.venv/bin:${PATH}" HEXLAB_DATA_DIR=/data
 WORKDIR /app
 USER hexlab
@@ -45,3 +49,7 @@ HEALTHCHECK --interval=30s --timeout=5s --start-period=40s --retries=3 \
 # SIGTERM (docker stop) shuts down cleanly: unfinished jobs are marked interrupted, the lab stops.
 STOPSIGNAL SIGTERM
 CMD ["hexlab", "serve", "--host", "0.0.0.0", "--data-dir", "/data"]
+# last: with no layer cache every step after a large layer pays a diff of the whole file tree
+# (seconds each on fuse-overlayfs), so the image's settings come first and the files once, here
+COPY --from=build /app /app
+

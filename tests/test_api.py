@@ -301,7 +301,11 @@ def test_dockerfile_and_compose_sanity() -> None:
     docker = (ROOT / "Dockerfile").read_text()
     lines = [ln.strip() for ln in docker.splitlines() if ln.strip() and not ln.strip().startswith("#")]
     assert lines[0] == "ARG BASE_IMAGE=python:3.11-slim-bookworm"  # a plain `docker compose up` pulls it
-    assert [ln for ln in lines if ln.startswith("FROM ")] == ["FROM ${BASE_IMAGE} AS build", "FROM ${BASE_IMAGE}"]
+    assert [ln for ln in lines if ln.startswith("FROM ")] == [
+        "FROM ${BASE_IMAGE} AS source",
+        "FROM ${BASE_IMAGE} AS build",
+        "FROM ${BASE_IMAGE}",
+    ]
     install = (ROOT / "docker" / "install.sh").read_text()
     assert "uv sync --frozen --no-dev" in install and "--require-hashes" in install and "--extra dev" not in install
     users = [ln.split()[1] for ln in lines if ln.startswith("USER ")]
@@ -311,7 +315,9 @@ def test_dockerfile_and_compose_sanity() -> None:
     assert "/api/v1/health" in docker and "curl" not in health
     snippet = docker.split('"-c", "', 1)[1].split('"]', 1)[0]
     compile(snippet, "HEALTHCHECK", "exec")  # the health probe is valid Python
-    assert lines[-1] == 'CMD ["hexlab", "serve", "--host", "0.0.0.0", "--data-dir", "/data"]'
+    assert 'CMD ["hexlab", "serve", "--host", "0.0.0.0", "--data-dir", "/data"]' in lines
+    run_stage = lines[lines.index("FROM ${BASE_IMAGE}") :]
+    assert run_stage[-1] == "COPY --from=build /app /app"  # the settings before the large layer
 
     compose = (ROOT / "docker-compose.yml").read_text()
     assert "\nservices:\n  lab:\n" in compose

@@ -15,6 +15,21 @@ if TYPE_CHECKING:  # the engine's tests do not load the web server
     from fastapi.testclient import TestClient
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The Docker tests run last, their image built meanwhile (tests/docker_image.py), and the
+    browser tests just before them: Chromium's software rendering would share the two cores with
+    the build, and its tests wait for the page with timeouts."""
+    if config.option.collectonly:
+        return
+    items.sort(
+        key=lambda item: (item.get_closest_marker("docker") is not None, item.get_closest_marker("browser") is not None)
+    )
+    if any(item.get_closest_marker("docker") for item in items):
+        from tests import docker_image
+
+        docker_image.start()
+
+
 @pytest.fixture(scope="session")
 def robot() -> Robot:
     return book_robot()

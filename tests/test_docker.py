@@ -4,7 +4,8 @@ show the lab in Chromium, and go down cleanly.
 Skipped (with the reason) where no Docker engine or Compose answers. Where no image registry is
 reachable, the base image is built locally (``docker/base-image.sh``, debootstrap; needs root) and
 the wheels are downloaded on the host (``docker/wheelhouse.sh``); both steps are cached, so only
-the first run on a machine pays for them. Timings go to ``test-output/docker-timings.json``.
+the first run on a machine pays for them. The image is built while the rest of the suite runs
+(tests/docker_image.py), and these tests run last. Timings go to ``test-output/docker-timings.json``.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -23,54 +23,17 @@ from typing import Any
 import httpx
 import pytest
 
+from tests import docker_image
+from tests.docker_image import IMAGE, run
 from tests.servers import free_port
 from tests.test_browser import ARGS, CHROMIUM
 from tests.test_performance_reference import PORTABLE
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "test-output"
-LOCAL_BASE = "hexlab-base:bookworm"
-PUBLIC_BASE = "python:3.11-slim-bookworm"
-IMAGE = "hexlab:test"
 API = "/api/v1"
 
 pytestmark = [pytest.mark.docker, pytest.mark.slow]
-
-
-def _run(
-    cmd: list[str], timeout: float = 60, env: dict[str, str] | None = None, check: bool = True
-) -> subprocess.CompletedProcess[str]:
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT)
-    if check and done.returncode != 0:
-        raise AssertionError(f"{' '.join(cmd)} exited {done.returncode}:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
-    return done
-
-
-def _engine_problem() -> str | None:
-    if shutil.which("docker") is None:
-        return "no docker client on PATH"
-    try:
-        info = subprocess.run(
-            ["docker", "info", "--format", "{{.ServerVersion}}"], capture_output=True, text=True, timeout=20
-        )
-    except subprocess.TimeoutExpired:
-        return "the Docker engine did not answer `docker info` within 20 s"
-    if info.returncode != 0:
-        return f"no Docker engine answers: {info.stderr.strip()[:200]}"
-    return None
-
-
-def _compose() -> list[str] | None:
-    """The Compose command: the ``docker compose`` plugin, else ``docker-compose``."""
-    if subprocess.run(["docker", "compose", "version"], capture_output=True, timeout=20).returncode == 0:
-        return ["docker", "compose"]
-    if shutil.which("docker-compose"):
-        return ["docker-compose"]
-    return None
-
-
-def _has_image(tag: str) -> bool:
-    return subprocess.run(["docker", "image", "inspect", tag], capture_output=True, timeout=20).returncode == 0
 
 
 class Stack:
@@ -82,7 +45,7 @@ class Stack:
         self.timings: dict[str, float] = {}
 
     def __call__(self, *args: str, timeout: float = 120, check: bool = True) -> subprocess.CompletedProcess[str]:
-        return _run([*self.compose, "-p", self.project, *args], timeout=timeout, env=self.env, check=check)
+        return run([*self.compose, "-p", self.project, *args], timeout=timeout, env=self.env, check=check)
 
     def container(self) -> str:
         return self("ps", "-q", "lab").stdout.strip()
@@ -102,27 +65,13 @@ class Stack:
 
 @pytest.fixture(scope="module")
 def stack() -> Iterator[Stack]:
-    problem = _engine_problem()
-    if problem:
-        pytest.skip(problem)
-    compose = _compose()
-    if compose is None:
-        pytest.skip("no Docker Compose: neither `docker compose` nor `docker-compose` answers")
-    timings: dict[str, float] = {}
-    base = os.environ.get("HEXLAB_BASE_IMAGE") or (PUBLIC_BASE if _has_image(PUBLIC_BASE) else LOCAL_BASE)
-    if base == LOCAL_BASE:
-        if os.geteuid() != 0 and not _has_image(LOCAL_BASE):
-            pytest.skip(
-                f"no base image ({PUBLIC_BASE} cannot be pulled here) and building {LOCAL_BASE} "
-                "with debootstrap needs root: run docker/base-image.sh as root once"
-            )
-        t0 = time.monotonic()
-        _run([str(ROOT / "docker" / "base-image.sh"), LOCAL_BASE], timeout=900)
-        timings["base_image_s"] = time.monotonic() - t0
     t0 = time.monotonic()
-    _run([str(ROOT / "docker" / "wheelhouse.sh")], timeout=900)
-    timings["wheelhouse_s"] = time.monotonic() - t0
-
+    try:
+        prepared = docker_image.result()
+    except docker_image.Unavailable as why:
+        pytest.skip(str(why))
+    waited = time.monotonic() - t0  # what of the build the rest of the suite did not cover
+    compose, base = prepared.compose, prepared.base
     port, lab_port = free_port(), free_port()
     project = f"hexlabtest{os.getpid()}"
     env = {
@@ -134,16 +83,8 @@ def stack() -> Iterator[Stack]:
         "HEXLAB_BIND": "127.0.0.1",
     }
     handle = Stack(compose, env, port, lab_port, project)
-    handle.timings.update(timings)
-    previous = _run(["docker", "image", "inspect", "-f", "{{.Id}}", IMAGE], check=False).stdout.strip()
+    handle.timings.update(prepared.timings, waited_for_image_s=waited)
     try:
-        t0 = time.monotonic()
-        handle("build", timeout=1800)
-        handle.timings["build_s"] = time.monotonic() - t0
-        current = _run(["docker", "image", "inspect", "-f", "{{.Id}}", IMAGE]).stdout.strip()
-        if previous and previous != current:  # the image of an earlier run: not kept
-            _run(["docker", "rmi", previous], check=False)
-        handle.timings["image_bytes"] = float(_run(["docker", "image", "inspect", "-f", "{{.Size}}", IMAGE]).stdout)
         yield handle
     finally:
         handle("down", "--volumes", "--remove-orphans", timeout=120, check=False)
@@ -229,9 +170,9 @@ def test_compose_up_serves_keeps_jobs_across_a_restart_and_goes_down_cleanly(sta
     assert container
 
     # the container: a memory limit, the unprivileged user
-    inspect = json.loads(_run(["docker", "inspect", container]).stdout)[0]
+    inspect = json.loads(run(["docker", "inspect", container]).stdout)[0]
     assert inspect["HostConfig"]["Memory"] > 0, "no memory limit on the service"
-    assert _run(["docker", "exec", container, "id", "-u"]).stdout.strip() == "10001"
+    assert run(["docker", "exec", container, "id", "-u"]).stdout.strip() == "10001"
     health = httpx.get(f"{stack.api}/health", timeout=10).json()
     assert health["status"] == "ok" and health["versions"]["pinocchio"]
 
@@ -267,15 +208,15 @@ def test_compose_up_serves_keeps_jobs_across_a_restart_and_goes_down_cleanly(sta
 
     # down: the server stops on SIGTERM with status 0, and nothing of the project is left
     stack("stop", timeout=120)
-    state = json.loads(_run(["docker", "inspect", container]).stdout)[0]["State"]
+    state = json.loads(run(["docker", "inspect", container]).stdout)[0]["State"]
     assert state["ExitCode"] == 0 and not state["OOMKilled"], state
     logs = stack("logs", "--no-color", "lab").stdout
     assert "Traceback" not in logs, logs[-3000:]
     stack("down", timeout=120)
     label = f"label=com.docker.compose.project={stack.project}"
-    assert _run(["docker", "ps", "-a", "-q", "--filter", label]).stdout.strip() == ""
-    assert _run(["docker", "network", "ls", "-q", "--filter", label]).stdout.strip() == ""
-    volumes = _run(["docker", "volume", "ls", "-q", "--filter", label]).stdout.split()
+    assert run(["docker", "ps", "-a", "-q", "--filter", label]).stdout.strip() == ""
+    assert run(["docker", "network", "ls", "-q", "--filter", label]).stdout.strip() == ""
+    volumes = run(["docker", "volume", "ls", "-q", "--filter", label]).stdout.split()
     assert volumes == [f"{stack.project}_hexlab-data"]  # the named volume outlives `down`, as it should
 
 
@@ -314,7 +255,7 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
             time.sleep(0.1)
         workers = cluster("--profile", "cluster", "ps", "-q", "worker").stdout.split()
         assert len(workers) == 3
-        _run(["docker", "kill", workers[0]])  # mid-job: one item back, the others in flight
+        run(["docker", "kill", workers[0]])  # mid-job: one item back, the others in flight
         status = _wait_job(cluster.api, job["id"], timeout=300)
         stack.timings["cluster_job_s"] = time.monotonic() - t0
         assert status["state"] == "done" and status["progress"] == {"done": 12, "failed": 0, "total": 12}, status
@@ -345,5 +286,5 @@ def test_the_cluster_profile_finishes_a_job_when_a_worker_container_is_killed(st
         cluster("--profile", "cluster", "down", "--volumes", "--remove-orphans", timeout=120, check=False)
         stack.timings["cluster_down_s"] = time.monotonic() - t0
     label = f"label=com.docker.compose.project={cluster.project}"
-    assert _run(["docker", "ps", "-a", "-q", "--filter", label]).stdout.strip() == ""
-    assert _run(["docker", "network", "ls", "-q", "--filter", label]).stdout.strip() == ""
+    assert run(["docker", "ps", "-a", "-q", "--filter", label]).stdout.strip() == ""
+    assert run(["docker", "network", "ls", "-q", "--filter", label]).stdout.strip() == ""

@@ -95,8 +95,9 @@ class UnreachableFootError(HexlabError):
         time: the step's time (s), or None outside a run.
         target: the foot from the hip in the body frame L0, shape ``(3,)`` (m).
         kind: which constraint fails: ``"coxa offset"`` (the target lies within the leg-plane
-            offset of the coxa axis), ``"beyond reach"`` (farther from the femur joint, in the leg
-            plane, than l2 + l3) or ``"knee folded"`` (nearer than |l2 − l3|).
+            offset of the coxa axis), ``"beyond reach"`` (not nearer to the femur joint, in the
+            leg plane, than l2 + l3: at exactly l2 + l3 the knee is straight and the leg Jacobian
+            singular) or ``"knee folded"`` (not farther than |l2 − l3|, folded flat).
         distance: the distance that condition compares (m).
         limit: the limit it is compared with (m).
         condition: the failing condition in words, for the message.

@@ -28,6 +28,11 @@ from hexlab.robot import SIDE_SIGN, Robot
 
 FloatArray = NDArray[np.float64]
 _EZ = np.array([0.0, 0.0, 1.0])
+KNEE_SINGULAR = 1e-12
+"""How near |cos β3| may come to 1 before a foot target counts as out of reach: with the knee
+straight (full reach) or folded flat the leg Jacobian's determinant l2·l3·sin β3 is zero, and
+within 1e-12 of it (β3 below 1.4e-6 rad) the joint rates a foot speed of 0.1 m/s needs exceed
+5e5 rad/s. Rounding decides which side of the exact boundary a target built at it lands on."""
 
 
 @dataclass(frozen=True)
@@ -106,7 +111,9 @@ def inverse_kinematics(robot: Robot, feet_body: ArrayLike, *, times: ArrayLike |
 
     Raises:
         hexlab.errors.UnreachableFootError: for the first step and leg whose target is out of
-            reach (coxa offset, beyond reach or knee folded).
+            reach (coxa offset, beyond reach or knee folded). The boundary is out of reach too: a
+            knee straight at full reach or folded flat (|cos β3| = 1) makes the leg Jacobian
+            singular (within :data:`KNEE_SINGULAR`), and no finite joint rates move the foot along it.
     """
     k = np.asarray(feet_body, dtype=float) - robot.hip_array
     sigma = SIDE_SIGN
@@ -116,12 +123,12 @@ def inverse_kinematics(robot: Robot, feet_body: ArrayLike, *, times: ArrayLike |
     rho = np.sqrt(np.maximum(k4_sq, 0.0)) - l1
     height = -k[..., 2]
     c3 = (rho**2 + height**2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
-    bad = (k4_sq <= 0.0) | (np.abs(c3) > 1.0 + 1e-12)
+    bad = (k4_sq <= 0.0) | (np.abs(c3) > 1.0 - KNEE_SINGULAR)
     if np.any(bad):
         _raise_unreachable(robot, k, k4_sq, c3, bad, times)
     k4 = np.sqrt(k4_sq)
     theta1 = _wrap(np.arctan2(k[..., 1], k[..., 0]) - np.arctan2(d, sigma * k4))
-    b3 = np.arccos(np.clip(c3, -1.0, 1.0))
+    b3 = np.arccos(c3)
     b2 = np.arctan2(height, rho) - np.arctan2(l3 * np.sin(b3), l2 + l3 * c3)
     return np.stack([theta1, sigma * b2, sigma * b3], axis=-1)
 
@@ -441,7 +448,7 @@ def _raise_unreachable(
         )
     rho = float(np.sqrt(k4_sq.reshape(-1, 6)[step, leg])) - l1
     span = float(np.hypot(rho, target[2]))  # femur joint to target, in the leg plane
-    if c3.reshape(-1, 6)[step, leg] > 1.0:
+    if c3.reshape(-1, 6)[step, leg] > 0.0:
         raise UnreachableFootError(
             leg + 1,
             time,
@@ -449,8 +456,9 @@ def _raise_unreachable(
             "beyond reach",
             span,
             l2 + l3,
-            f"beyond reach: it is {span:.4f} m from the femur joint in the leg plane, farther than "
-            f"femur + tibia l2 + l3 = {l2 + l3:.4f} m",
+            f"beyond reach: it is {span:.4f} m from the femur joint in the leg plane, not nearer than "
+            f"femur + tibia l2 + l3 = {l2 + l3:.4f} m (at full reach the knee is straight and the "
+            "joint rates unbounded)",
         )
     raise UnreachableFootError(
         leg + 1,
@@ -459,6 +467,6 @@ def _raise_unreachable(
         "knee folded",
         span,
         abs(l2 - l3),
-        f"knee folded: it is {span:.4f} m from the femur joint in the leg plane, nearer than "
-        f"|l2 − l3| = {abs(l2 - l3):.4f} m",
+        f"knee folded: it is {span:.4f} m from the femur joint in the leg plane, not farther than "
+        f"|l2 − l3| = {abs(l2 - l3):.4f} m (folded flat the joint rates are unbounded)",
     )

@@ -201,6 +201,30 @@ def test_unreachable_target_names_leg_time_and_condition(robot: Robot) -> None:
         inverse_kinematics(robot, above)
 
 
+def test_a_straight_or_flat_folded_knee_is_out_of_reach_not_infinite_rates(robot: Robot) -> None:
+    """At β3 = 0 (full reach) or ±180° (folded flat) the leg Jacobian is singular, a second route
+    to the condition the IK checks on cos β3; such a target is reported, with its leg, instead of
+    giving infinite joint rates. A hair inside, the rates are finite again."""
+    q = np.tile(np.array([0.2, 0.3, 0.9]), (6, 1)) * np.array([1.0, 1.0, 1.0])
+    q[:, 1:] *= SIDE_SIGN[:, None]
+    feet = foot_positions(robot, q)
+    for leg, beta3, kind in ((2, 0.0, "beyond reach"), (5, np.pi, "knee folded")):
+        bent = q.copy()
+        bent[leg, 2] = SIDE_SIGN[leg] * beta3
+        assert abs(np.linalg.det(leg_jacobian(robot, bent)[leg])) < 1e-15
+        target = feet.copy()
+        target[leg] = foot_positions(robot, bent)[leg]
+        with pytest.raises(UnreachableFootError, match=rf"leg {leg + 1} .*t = 0\.500 s.*{kind}") as err:
+            inverse_kinematics(robot, target[None], times=np.array([0.5]))
+        assert err.value.kind == kind and err.value.distance == pytest.approx(err.value.limit, abs=1e-9)
+        inside = bent.copy()
+        inside[leg, 2] = SIDE_SIGN[leg] * (beta3 + (1e-3 if beta3 == 0.0 else -1e-3))
+        target[leg] = foot_positions(robot, inside)[leg]
+        qq = inverse_kinematics(robot, target)
+        np.testing.assert_allclose(qq[leg], inside[leg], atol=1e-9)
+        assert np.isfinite(joint_rates(robot, qq, np.full((6, 3), 0.1))).all()
+
+
 def test_link_quaternions_are_the_link_frames() -> None:
     """From half angles, against Shepperd's method on the chain's frames, at any angles."""
     from hexlab.frames import matrix_to_quaternion

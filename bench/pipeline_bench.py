@@ -99,7 +99,7 @@ def preset_rows(preset: str, rounds: int) -> dict[str, Any]:
     feet = [FootConstraints(bases[k], mu=motion.terrain.mu, model=scenario.dynamics.friction_model) for k in range(n)]
     steps = dyn.steps(q, v, a, gammas, motion.feet)
     limit = motion.robot.torque_limit
-    built = _steps(steps, motion.contact, feet, limit)
+    built = _steps(steps, motion.contact, feet, limit, reduce=True)
     qps = [_stated_qp(step, motion.terrain.mu) for step in built]
     reduced_qps = [_reduced_qp(step) for step in built]
 

@@ -428,7 +428,7 @@ _PER_STEP = ("origin", "basis", "reducible", "hessian", "linear", "face", "n_fac
 class _Batch:
     """The rows of :class:`_Step` for the m steps ``members`` of a run with the same stance legs,
     sliding feet, friction model and μ, each on a leading axis of length m (numpy does the m
-    steps in one call)."""
+    steps in one call); with ``reduce`` (daqp solves them) also their reduced problems."""
 
     def __init__(
         self,
@@ -437,6 +437,8 @@ class _Batch:
         feet: FootRun,
         stance: NDArray[np.bool_],
         limit: float,
+        *,
+        reduce: bool,
     ) -> None:
         m, first = len(members), feet[0]
         self.legs = legs = np.flatnonzero(stance)
@@ -479,7 +481,7 @@ class _Batch:
         self.n_face_rows = np.repeat(n_rows, self.sides, axis=1)
         self.load_rows = np.concatenate([n_rows, self.face_rows], axis=1)  # (m, s + s·sides, n)
         self.labels = self._labels()
-        if k:
+        if k and reduce:
             self.reduced = self._reduced(first.mu)
 
     def _reduced(self, mu: float) -> _Reduced:
@@ -548,10 +550,16 @@ def _reduction(rows: FloatArray, rhs: FloatArray) -> tuple[FloatArray, FloatArra
 
 
 def _batches(
-    affines: Sequence[AffineTorques], stances: NDArray[np.bool_], feet: Sequence[FootConstraints], torque_limit: float
+    affines: Sequence[AffineTorques],
+    stances: NDArray[np.bool_],
+    feet: Sequence[FootConstraints],
+    torque_limit: float,
+    *,
+    reduce: bool,
 ) -> list[tuple[_Batch, list[int]]]:
     """The steps of a run grouped by stance (stance legs, sliding feet, friction model and μ):
-    one :class:`_Batch` per group, with the indices of its steps in the run, in time order."""
+    one :class:`_Batch` per group (``reduce`` as there), with the indices of its steps in the
+    run, in time order."""
     run, foot_run = AffineRun.of(affines), FootRun.of(feet)
     groups: dict[tuple[int, bytes, str, float], list[int]] = {}
     codes = (np.asarray(stances, dtype=np.int64) << np.arange(6)).sum(axis=1).tolist()  # the stance legs as bits
@@ -570,17 +578,22 @@ def _batches(
         return of
 
     return [
-        (_Batch(run, members, group(members), stances[members[0]], torque_limit), members)
+        (_Batch(run, members, group(members), stances[members[0]], torque_limit, reduce=reduce), members)
         for members in groups.values()
     ]
 
 
 def _steps(
-    affines: Sequence[AffineTorques], stances: NDArray[np.bool_], feet: Sequence[FootConstraints], torque_limit: float
+    affines: Sequence[AffineTorques],
+    stances: NDArray[np.bool_],
+    feet: Sequence[FootConstraints],
+    torque_limit: float,
+    *,
+    reduce: bool,
 ) -> list[_Step]:
     """The :class:`_Step` of each time step, built in one :class:`_Batch` per stance (:func:`_batches`)."""
     steps: dict[int, _Step] = {}
-    for batch, members in _batches(affines, stances, feet, torque_limit):
+    for batch, members in _batches(affines, stances, feet, torque_limit, reduce=reduce):
         steps.update((k, _Step(batch, i)) for i, k in enumerate(members))
     return [steps[k] for k in range(len(affines))]
 
@@ -617,7 +630,7 @@ def distribute(
         The forces (zero on swing feet), the torques of all legs, the diagnostics and the least
         friction coefficient the step needs.
     """
-    step = _steps([affine], stance[None], [feet], torque_limit)[0]
+    step = _steps([affine], stance[None], [feet], torque_limit, reduce=solver == "daqp")[0]
     return _distribute(step, affine, feet, solver, zmp_outside)
 
 
@@ -658,7 +671,7 @@ def distribute_run(
         if progress is not None:
             progress(len(out), len(affines))
 
-    for batch, members in _batches(run, stances, feet, torque_limit):
+    for batch, members in _batches(run, stances, feet, torque_limit, reduce=solver == "daqp"):
         staged = set(members)
         if solver == "daqp" and batch.reduced is not None:
             staged = _distribute_feasible(batch, members, run, done)
@@ -849,7 +862,8 @@ def required_mu(
         μ* (≥ 0, at most :data:`MU_CAP`) with forces that reach it; ``nan`` where no μ makes the
         step feasible (it tips, or a torque limit binds whatever the friction).
     """
-    step = _steps([affine], stance[None], [feet if model is None else _with_model(feet, model)], torque_limit)[0]
+    legs = [feet if model is None else _with_model(feet, model)]
+    step = _steps([affine], stance[None], legs, torque_limit, reduce=solver == "daqp")[0]
     return _required(step, start, solver)
 
 

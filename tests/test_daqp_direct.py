@@ -210,7 +210,7 @@ def test_the_reduced_qp_has_the_answer_of_the_full_one_solved_by_daqp_solve(pres
     limit = motion.robot.torque_limit
     run = distribute_run(steps, motion.contact, feet, limit)
     compared = 0
-    for k, step in enumerate(_steps(steps, motion.contact, feet, limit)):
+    for k, step in enumerate(_steps(steps, motion.contact, feet, limit, reduce=True)):
         if not run[k].feasible:
             continue
         g_tau, h_tau = step.torque_rows()
@@ -226,6 +226,8 @@ def test_the_reduced_qp_has_the_answer_of_the_full_one_solved_by_daqp_solve(pres
         assert run[k].binding == tuple(dict.fromkeys(binding))
         compared += 1
     assert compared > len(run) // 2
+    # the reduction is daqp's alone: for the other solvers no step carries it
+    assert all(step.reduced is None for step in _steps(steps, motion.contact, feet, limit, reduce=False))
 
 
 def test_steps_whose_equalities_count_as_dependent_keep_their_full_problem(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -69,7 +69,11 @@ SERIES: tuple[Column, ...] = (
     Column("com_y", "m", "G0", "y of the whole robot's centre of mass"),
     Column("com_z", "m", "G0", "z of the whole robot's centre of mass"),
     Column(
-        "ssm_m", "m", "G0 XY", "static stability margin: signed distance of the COM projection to the support polygon"
+        "ssm_m",
+        "m",
+        "G0 XY",
+        "static stability margin: signed distance of the COM projection to the support polygon (−∞: fewer than "
+        "three non-collinear feet)",
     ),
     Column(
         "nesm_m", "m", "G0", "normalised energy stability margin of the least-stable support edge (negative: unstable)"
@@ -91,14 +95,26 @@ SERIES: tuple[Column, ...] = (
         "regeneration rule) plus every servo's idle power",
     ),
     Column("dgsm", "kg·m²/s", "G0", "dynamic gait stability measure of the least-stable edge (negative: unstable)"),
-    Column("zmp_x", "m", "G0", "x of the zero-moment point the motion needs, on the mean stance-foot height"),
-    Column("zmp_y", "m", "G0", "y of the zero-moment point the motion needs"),
-    Column("zmp_margin_m", "m", "G0 XY", "signed distance of the ZMP to the support polygon (negative: outside)"),
+    Column(
+        "zmp_x",
+        "m",
+        "G0",
+        "x of the zero-moment point the motion needs, on the mean stance-foot height (NaN where the ground "
+        "would have to pull: the needed force does not push up)",
+    ),
+    Column("zmp_y", "m", "G0", "y of the zero-moment point the motion needs (NaN as zmp_x)"),
+    Column(
+        "zmp_margin_m",
+        "m",
+        "G0 XY",
+        "signed distance of the ZMP to the support polygon (negative: outside; −∞ where the ZMP is NaN or "
+        "the support has fewer than three non-collinear feet)",
+    ),
     Column(
         "mu_required",
         "1",
         "terrain",
-        "least friction coefficient for which the step is feasible, in the run's friction model (empty: no μ helps)",
+        "least friction coefficient for which the step is feasible, in the run's friction model (NaN: no μ helps)",
     ),
     Column("feasible", "0/1", "—", "1 if the step meets balance, friction and torque limits"),
     Column(
@@ -263,7 +279,9 @@ def markdown() -> str:
         "Frames: G0 is the world (Z up, gravity −Z), L0 the body frame at P0. Per-leg columns have",
         "i = 1..6 (1 front-left, 2 front-right, 3 middle-left, 4 middle-right, 5 rear-left, 6 rear-right);",
         "per-joint columns end in coxa (yaw), femur and tibia (pitch). Dynamics columns (from `f{i}_x` on)",
-        "are absent from kinematics-only runs.",
+        "are absent from kinematics-only runs. A value that does not exist at a step is NaN (`nan` in CSV,",
+        "null in JSON); the stability margins of a support of fewer than three non-collinear feet are −∞",
+        "(`-inf` in CSV, null in JSON).",
         "",
         "This page is generated from `hexlab/columns.py` (`hexlab columns > docs/columns.md`);",
         "a test fails when it is stale.",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 from pathlib import Path
@@ -81,3 +82,29 @@ def test_the_rest_api_serves_the_registry(client) -> None:
     assert set(run["series"]) <= names and len(run["series"]) == len(names)
     assert set(run["summary"]) <= {e["name"] for e in served["summary"]}
     assert next(e for e in served["series"] if "f1_z" in e["names"])["unit"] == "N"
+
+
+def test_missing_values_are_written_as_the_reference_page_says() -> None:
+    """docs/columns.md: a value that does not exist is NaN (``nan`` in CSV, null in JSON), the
+    margins of a support of fewer than three feet −∞ (``-inf``, null). A gait with four legs in
+    swing at once leaves two feet down: there every margin is −∞; where no μ helps (those steps
+    tip) ``mu_required`` is NaN."""
+    scenario = presets.load("tripod-flat").with_overrides(
+        {"gait.phase_offsets": [0, 0, 0, 0, 0.5, 0.5], "gait.cycles": 1, "time_step": 0.04}
+    )
+    result = simulate(scenario)
+    s = result.series
+    two = sum(np.asarray(s[f"contact{i}"]) for i in range(1, 7)) < 3
+    assert 0 < two.sum() < len(two)
+    margins = ["ssm_m", "nesm_m", "dgsm", "zmp_margin_m"]
+    for name in margins:
+        assert np.all(np.asarray(s[name])[two] == -np.inf) and np.isfinite(np.asarray(s[name])[~two]).all(), name
+    no_mu = np.isnan(np.asarray(s["mu_required"]))
+    assert no_mu.any()
+    rows = list(csv.DictReader(io.StringIO(result.to_csv())))
+    for name in margins:
+        assert {row[name] for row, down in zip(rows, two) if down} == {"-inf"}
+    assert {row["mu_required"] for row, missing in zip(rows, no_mu) if missing} == {"nan"}
+    data = json.loads(json.dumps(result.to_json(), allow_nan=False))
+    assert all(data["series"]["ssm_m"][k] is None for k in np.flatnonzero(two))
+    assert all(data["series"]["mu_required"][k] is None for k in np.flatnonzero(no_mu))

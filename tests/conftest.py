@@ -15,6 +15,7 @@ if TYPE_CHECKING:  # the engine's tests do not load the web server
     from fastapi.testclient import TestClient
 
 
+@pytest.hookimpl(trylast=True)  # after -m and -k have deselected: only selected Docker tests start the build
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The Docker tests run last, their image built meanwhile (tests/docker_image.py), and the
     browser tests just before them: Chromium's software rendering would share the two cores with

@@ -32,7 +32,8 @@ KNEE_SINGULAR = 1e-12
 """How near |cos β3| may come to 1 before a foot target counts as out of reach: with the knee
 straight (full reach) or folded flat the leg Jacobian's determinant l2·l3·sin β3 is zero, and
 within 1e-12 of it (β3 below 1.4e-6 rad) the joint rates a foot speed of 0.1 m/s needs exceed
-5e5 rad/s. Rounding decides which side of the exact boundary a target built at it lands on."""
+5e5 rad/s on the book's robot (femur 0.12 m). Rounding decides which side of the exact boundary
+a target built at it lands on."""
 
 
 @dataclass(frozen=True)

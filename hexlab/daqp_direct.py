@@ -175,7 +175,8 @@ class Batch:
         results["x"], results["lam"] = _addresses(self.x, 1, count), _addresses(self.lam, 1, count)
         self._problems, self._results, self._exitflags = problems, results, results["exitflag"]
         self._settings = _settings(eps_prox, eta_prox)
-        self._problem0, self._result0 = problems.ctypes.data, results.ctypes.data
+        result0, problem0 = results.ctypes.data, problems.ctypes.data
+        self._pairs = [(result0 + _RESULT_BYTES * i, problem0 + _PROBLEM_BYTES * i) for i in range(count)]
         self._quadprog = _LIB.daqp_quadprog
 
     def solve(self, i: int) -> int:
@@ -194,5 +195,21 @@ class Batch:
             )
             self.x[i], self.lam[i] = x, info["lam"]
             return int(exitflag)
-        self._quadprog(self._result0 + _RESULT_BYTES * i, self._problem0 + _PROBLEM_BYTES * i, self._settings)
+        self._quadprog(*self._pairs[i], self._settings)
         return int(self._exitflags[i])
+
+    def solve_many(self, indices: list[int]) -> NDArray[np.intp]:
+        """:meth:`solve` of problems ``indices``, in order, in one loop of foreign calls.
+
+        Args:
+            indices: the problems' indices.
+
+        Returns:
+            Their exit flags, as :meth:`solve` gives them.
+        """
+        if _LIB is None:
+            return np.array([self.solve(i) for i in indices], dtype=np.intp)
+        quadprog, settings, pairs = self._quadprog, self._settings, self._pairs
+        for i in indices:
+            quadprog(*pairs[i], settings)
+        return self._exitflags[indices].astype(np.intp)

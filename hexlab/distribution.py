@@ -1122,8 +1122,7 @@ class _DaqpBatch:
         """Problems ``rows``, in order: their primal solutions (len(rows), n), the duals of their
         inequality rows, and which have a solution (False where a problem is infeasible; its rows
         of the other two are then meaningless)."""
-        solve = self.qp.solve
-        flags = np.array([solve(i) for i in rows.tolist()], dtype=np.intp)
+        flags = self.qp.solve_many(rows.tolist())
         x, z = self.qp.x[rows], self.qp.lam[rows]
         for j in np.flatnonzero(flags < 1).tolist():  # infeasible, or daqp failed: Clarabel decides
             answer = self.fallback(int(rows[j]), int(flags[j]))

@@ -84,6 +84,22 @@ def test_answers_equal_daqp_solve_bit_for_bit(direct: bool, monkeypatch: pytest.
     assert solved == len(A) - len(A[::4])  # the infeasible ones have exit flag −1
 
 
+@pytest.mark.parametrize("direct", [True, False])
+def test_solve_many_is_solve_of_each_in_order(direct: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The loop of foreign calls gives each problem's exit flag, x and multipliers as one
+    :meth:`Batch.solve` per problem does, bit for bit, in any order and with repeats."""
+    if not direct:
+        monkeypatch.setattr(daqp_direct, "_LIB", None)
+    H, f, A, upper, lower, sense = _problems()
+    one, many = daqp_direct.Batch(H, f, A, upper, lower, sense), daqp_direct.Batch(H, f, A, upper, lower, sense)
+    order = [5, 0, 3, 3, 11, 4, 8]
+    flags = many.solve_many(order)
+    assert flags.tolist() == [one.solve(i) for i in order] and -1 in flags.tolist()
+    for i, flag in zip(order, flags.tolist()):
+        if flag >= 1:  # (an infeasible problem's x and multipliers mean nothing)
+            assert np.array_equal(many.x[i], one.x[i]) and np.array_equal(many.lam[i], one.lam[i])
+
+
 def test_a_shared_zero_hessian_with_the_proximal_weight_is_an_lp() -> None:
     _, _, A, upper, lower, sense = _problems(seed=5)
     n = A.shape[2]
@@ -148,17 +164,18 @@ def test_where_daqp_fails_without_proof_clarabel_decides(monkeypatch: pytest.Mon
     feet = [FootConstraints(terrain_basis(normals[k]), mu=motion.terrain.mu) for k in range(len(motion.t))]
     limit = motion.robot.torque_limit
     expected = distribute_run(steps, motion.contact, feet, limit)
-    solve = daqp_direct.Batch.solve
+    solve_many = daqp_direct.Batch.solve_many
     failed: list[int] = []
 
-    def failing(self: daqp_direct.Batch, i: int) -> int:
-        exitflag = solve(self, i)
-        if i % 7 == 0 and exitflag >= 1:  # every seventh problem: a failure that proves nothing
-            failed.append(i)
-            return -6
-        return exitflag
+    def failing(self: daqp_direct.Batch, indices: list[int]) -> np.ndarray:
+        flags = solve_many(self, indices)
+        for j, i in enumerate(indices):
+            if i % 7 == 0 and flags[j] >= 1:  # every seventh problem: a failure that proves nothing
+                failed.append(i)
+                flags[j] = -6
+        return flags
 
-    monkeypatch.setattr(daqp_direct.Batch, "solve", failing)
+    monkeypatch.setattr(daqp_direct.Batch, "solve_many", failing)
     got = distribute_run(steps, motion.contact, feet, limit)
     assert len(failed) > 50
     for one, other in zip(got, expected):

@@ -373,3 +373,28 @@ def test_start_height_and_stairs_measured_from_the_start() -> None:
     stairs = base.with_overrides({"terrain.kind": "stairs", "motion.start_y": 1.0, "terrain.stair_start": 0.35})
     terrain = plan(stairs).terrain
     assert terrain.height(0.0, 1.34) == 0.0 and terrain.height(0.0, 1.36) == pytest.approx(stairs.terrain.stair_rise)
+
+
+def test_reach_is_checked_at_the_samples_as_docs_physics_md_says() -> None:
+    """docs/physics.md (Reach errors): leg 2 of this crab run swings past full reach for about
+    24 ms before its touchdown; time steps whose samples fall in that window report it, the
+    others step over it, and the finest grid finds its start."""
+    crab = presets.load("tripod-flat").with_overrides(
+        {
+            "gait.cycles": 1,
+            "motion.speed": 0.33,
+            "gait.stroke": 0.085,
+            "stance.spread": 0.13,
+            "stance.body_height": 0.152,
+            "gait.swing_height": 0.049,
+            "motion.kind": "crab",
+            "motion.crab_angle_deg": 52.6,
+        }
+    )
+    for h in (0.04, 0.03):
+        plan(crab.with_overrides({"time_step": h}))
+    for h, at in ((0.02, 0.5), (0.002, 0.484)):
+        with pytest.raises(UnreachableFootError) as err:
+            plan(crab.with_overrides({"time_step": h}))
+        assert (err.value.leg, err.value.kind) == (2, "beyond reach") and err.value.time == pytest.approx(at)
+        assert 0.0 < err.value.distance - err.value.limit < 1e-3

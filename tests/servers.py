@@ -124,10 +124,17 @@ def sigkill_server_alone(proc: subprocess.Popen[str], seconds: float = 10.0) -> 
     processes of its session to end; those still alive."""
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
+    return session_left(proc.pid, seconds)
+
+
+def session_left(sid: int, seconds: float) -> list[tuple[int, str]]:
+    """The processes of session ``sid`` still alive after waiting up to ``seconds`` for them to
+    end (:func:`session_processes`); a process caught in its exit (its memory already released,
+    an empty command line) is gone a moment later."""
     deadline = time.monotonic() + seconds
-    while session_processes(proc.pid) and time.monotonic() < deadline:
+    while session_processes(sid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    return session_processes(proc.pid)
+    return session_processes(sid)
 
 
 def finished(status: dict[str, Any]) -> bool:

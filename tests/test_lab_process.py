@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from server import app
-from tests.servers import API, listening_pid, parent_pid, session_processes, sigkill_server_alone, start_server
+from tests.servers import API, listening_pid, parent_pid, session_left, sigkill_server_alone, start_server
 
 
 def _lab(proc: subprocess.Popen[str], origin: str) -> tuple[str, int]:
@@ -71,7 +71,7 @@ def test_sigterm_stops_the_api_then_the_lab_gracefully_with_status_0(tmp_path: P
         if proc.poll() is None:
             _kill(proc)
     assert proc.returncode == 0, out
-    assert session_processes(proc.pid) == []
+    assert session_left(proc.pid, 2.0) == []  # (a child may still be in its exit when the server's ends)
     assert f"Live lab: {lab_url}" in out and "REST API: " in out and "Data dir: " in out and "Allowed hosts: " in out
     assert "the live lab stopped" in out  # its SIGTERM handler ran LabHandle.stop()
     assert out.index("Application shutdown complete") < out.index("the live lab stopped")  # API, jobs, then lab

@@ -138,8 +138,8 @@ def start() -> None:
 
 
 def result(timeout: float = 1800) -> Prepared:
-    """The prepared image, waiting for :func:`start`'s thread (or preparing here if it was not
-    started); raises what :func:`prepare` raised."""
+    """The prepared image, waiting for :func:`start`'s thread (started here if nothing started
+    it); raises what :func:`prepare` raised."""
     start()
     assert _thread is not None
     _thread.join(timeout)

@@ -377,7 +377,8 @@ class _Reduced(NamedTuple):
     objective in w; ``stated`` its inequality rows (the order of :meth:`_Batch._labels`);
     ``mu_rows`` the rows of the μ* programs over (w, t), :class:`_FractionalProgram`: the torque
     limits, ``F·n ≥ 0``, ``t ≥ −λ − 1`` (its bound set per λ at ``upper[free − 1]``) and the
-    friction rows ``≤ 0``, which each λ writes into ``matrix[free:]``, free = 2n + k + 1;
+    friction rows ``≤ 0``, which each λ writes into ``matrix[free:]`` (:meth:`write_lambda`),
+    free = 2n + k + 1;
     ``face``, ``n_face`` (s·sides, d) the friction faces and their normals in w and
     ``face_origin``, ``n_face_origin`` (s·sides,) their values at the origin, so that a friction
     row at any λ is one subtraction (:meth:`friction_rows`).
@@ -419,6 +420,22 @@ class _Reduced(NamedTuple):
             else (self.face[steps], self.n_face[steps], self.face_origin[steps], self.n_face_origin[steps])
         )
         return face - lk[..., None] * n_face, -(face_origin - lk * n_face_origin)
+
+    def write_lambda(
+        self, lam: float | FloatArray, kappa: float, scale: FloatArray, steps: NDArray[np.intp] | None = None
+    ) -> None:
+        """Write the μ* programs' rows that depend on λ into :attr:`mu_rows`: the friction rows at
+        λ (:meth:`friction_rows`) relaxed by ``scale·t`` (one scale per static foot, N, repeated
+        over its faces) and the bound of ``t ≥ −λ − 1``; of a step's row (scalar λ, scale (s,))
+        or of a batch's m ``steps`` (λ (m,), scale (m, s))."""
+        program, at = self.mu_rows, () if steps is None else (steps,)
+        d, faces = self.basis.shape[-1], self.face.shape[-2]
+        free = program.upper.shape[-1] - faces
+        program.matrix[(*at, slice(free, None), slice(None, d))], program.upper[(*at, slice(free, None))] = (
+            self.friction_rows(np.asarray(lam) * kappa, steps)
+        )
+        program.matrix[(*at, slice(free, None), d)] = -np.repeat(scale, faces // scale.shape[-1], axis=-1)
+        program.upper[(*at, free - 1)] = np.asarray(lam) + 1.0
 
 
 _PER_STEP = ("origin", "basis", "reducible", "hessian", "linear", "face", "n_face", "face_origin", "n_face_origin")
@@ -726,7 +743,6 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
     assert reduced is not None and batch.sides is not None
     program, sides = reduced.mu_rows, batch.sides
     d = program.matrix.shape[2] - 1  # the programs' unknowns: (w, t)
-    free = len(program.upper[0]) - len(static) * sides
     q = np.zeros(d + 1)
     q[d] = 1.0
     lp = _DaqpBatch(np.zeros((d + 1, d + 1)), q, program, linear=True)
@@ -741,11 +757,7 @@ def _required_all(batch: _Batch, rows: NDArray[np.intp], start: FloatArray, forc
         if not len(active):
             break
         steps = rows[active]
-        program.matrix[steps, free:, :d], program.upper[steps, free:] = reduced.friction_rows(
-            lam[active] * batch.kappa, steps
-        )
-        program.matrix[steps, free:, d] = -np.repeat(scale[active], sides, axis=1)
-        program.upper[steps, free - 1] = lam[active] + 1.0
+        reduced.write_lambda(lam[active], batch.kappa, scale[active], steps)
         x, _, solvable = lp.solve_all(steps)
         t = x[:, d]
         proved = solvable & (t >= -MU_TOLERANCE)  # no forces do better than λ, which the previous forces reach
@@ -909,7 +921,6 @@ class _FractionalProgram:
             d = self.reduced.basis.shape[-1]
             self.P, self.q = np.zeros((d + 1, d + 1)), np.zeros(d + 1)
             self.q[d] = 1.0
-            self.free = len(self.reduced.mu_rows.upper) - len(step.static) * (step.sides or 0)
             return
         self.P = np.zeros((n + 1, n + 1)) if self.exact else LP_RIDGE * np.eye(n + 1)
         self.q = np.zeros(n + 1)
@@ -927,13 +938,9 @@ class _FractionalProgram:
         """(F, t) at λ with the row scales (N), or None if no forces meet the other rows."""
         step, n = self.step, self.step.n
         if self.reduced is not None:
-            reduced, free = self.reduced, self.free
-            program = reduced.mu_rows
-            d = len(self.q) - 1
-            program.matrix[free:, :d], program.upper[free:] = reduced.friction_rows(lam * step.kappa)
-            program.matrix[free:, d].reshape(len(step.static), -1)[:] = -scale[:, None]
-            program.upper[free - 1] = lam + 1.0
-            solved = _daqp(self.P, self.q, *program, linear=True)
+            reduced, d = self.reduced, len(self.q) - 1
+            reduced.write_lambda(lam, step.kappa, scale)
+            solved = _daqp(self.P, self.q, *reduced.mu_rows, linear=True)
             return None if solved is None else (reduced.forces(solved.x[:d]), float(solved.x[d]))
         if step.sides is None:
             self.h[-1] = lam + 1.0
@@ -1040,9 +1047,9 @@ def _qp(
     daqp is called directly (equalities as rows of sense 5): the problems are small and solved
     many times per run, and qpsolvers' conversions and checks would cost twice the solve. Where
     the active-set method fails without proving infeasibility (it cycles on a degenerate LP of
-    :func:`required_mu`, say), the interior-point solver Clarabel decides; ``linear``: daqp solves
-    an LP (P zero) by proximal points (:func:`_daqp`). Any other solver of ``qpsolvers.available_solvers`` goes
-    through ``qpsolvers.solve_problem``.
+    :func:`required_mu`, say), the interior-point solver Clarabel decides; ``linear``: daqp
+    solves an LP (P zero) by proximal points (:func:`_prox`). Any other solver of
+    ``qpsolvers.available_solvers`` goes through ``qpsolvers.solve_problem``.
     """
     if solver != "daqp":
         if solver in sparse_solvers:  # they take CSC matrices; a dense one would be converted with a warning
@@ -1075,9 +1082,14 @@ def _daqp(
     and the others ``≤ upper`` (lower −1e30); Clarabel decides where daqp fails without proving
     infeasibility. ``linear``: an LP (P zero), solved by proximal points (:data:`LP_PROX`,
     :data:`LP_PROX_TOLERANCE`). The duals returned are those of the inequality rows."""
-    settings = {"eps_prox": LP_PROX, "eta_prox": LP_PROX_TOLERANCE} if linear else {}
-    x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense, **settings)
+    x, _, exitflag, info = daqp.solve(P, q, matrix, upper, lower, sense, **_prox(linear))
     return _daqp_answer(int(exitflag), x, info["lam"], P, q, matrix, upper, equalities)
+
+
+def _prox(linear: bool) -> dict[str, float]:
+    """daqp's settings for an LP (``linear``: P zero), solved by proximal points: :data:`LP_PROX`
+    and :data:`LP_PROX_TOLERANCE`; none for a QP."""
+    return {"eps_prox": LP_PROX, "eta_prox": LP_PROX_TOLERANCE} if linear else {}
 
 
 def _daqp_answer(
@@ -1115,8 +1127,7 @@ class _DaqpBatch:
 
     def __init__(self, P: FloatArray, q: FloatArray, problem: _DaqpProblem, linear: bool = False) -> None:
         self.P, self.q, self.problem = P, q, problem
-        prox = (LP_PROX, LP_PROX_TOLERANCE) if linear else (None, None)
-        self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, *prox)
+        self.qp = daqp_direct.Batch(P, q, problem.matrix, problem.upper, problem.lower, problem.sense, **_prox(linear))
 
     def solve_all(self, rows: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Problems ``rows``, in order: their primal solutions (len(rows), n), the duals of their
